@@ -1,0 +1,320 @@
+"""Frozen config dataclasses with the paper's defaults (Table I), loading and overrides.
+
+A config is built from the defaults below, then a TOML file (``--config``),
+then ``--set section.field=value`` overrides, in that order. Unknown keys are
+errors that name the valid ones. Values that follow from others (the reset and
+forward phase lengths when left unset, the allocated buffer size) are derived
+by :func:`derived`, never written back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+
+
+@dataclasses.dataclass(frozen=True)
+class SACConfig:
+    """One soft actor-critic learner (forward or reset policy)."""
+
+    hidden_sizes: tuple[int, ...] = (512, 512)
+    """Hidden layer widths of actor and critics (ReLU)."""
+    learning_rate: float = 1e-4
+    """Adam learning rate of actor and critics."""
+    adam_b1: float = 0.9
+    """Adam beta1."""
+    adam_b2: float = 0.999
+    """Adam beta2."""
+    discount: float = 0.99
+    """Discount factor gamma."""
+    tau: float = 0.005
+    """Target smoothing coefficient (the target is updated every gradient step)."""
+    alpha: float = 0.4
+    """Entropy temperature (fixed, as in the paper's Table I)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RNDConfig:
+    """Random network distillation: the reset policy's novelty reward."""
+
+    hidden_sizes: tuple[int, ...] = (512, 512)
+    """Hidden layer widths of the target and predictor networks."""
+    embedding_size: int = 128
+    """Output size k of f(s) and f_hat(s)."""
+    learning_rate: float = 1e-4
+    """Adam learning rate of the predictor."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DiscriminatorConfig:
+    """The success discriminator C(s, a), trained with RMSprop on relabeled transitions."""
+
+    hidden_sizes: tuple[int, ...] = (512, 512)
+    """Hidden layer widths."""
+    learning_rate: float = 1e-4
+    """RMSprop learning rate."""
+
+
+@dataclasses.dataclass(frozen=True)
+class CurriculumConfig:
+    """When the reset phase hands over to the forward phase."""
+
+    lambda1: float = 0.3
+    """Lowest success probability C(s, a) at which a reset phase may end."""
+    lambda2: float = 0.7
+    """Highest success probability C(s, a) at which a reset phase may end."""
+    reset_steps: int | None = None
+    """T_reset, the longest reset phase; unset means the env's episode horizon."""
+    forward_steps: int | None = None
+    """T_forward, the longest forward phase (a trial); unset means the env's episode horizon."""
+
+
+@dataclasses.dataclass(frozen=True)
+class BufferConfig:
+    """Replay buffers (one forward and one reset buffer per seed)."""
+
+    capacity: int = 5_000_000
+    """Transitions per buffer; only min(capacity, steps) is allocated, since no more can be written."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Everything a training run needs. Defaults are the paper's Table I."""
+
+    env: str = "maze2d_1way"
+    """Environment name (see envs.names())."""
+    method: str = "ours"
+    """Curriculum method."""
+    seeds: int = 10
+    """Seeds trained in parallel (vmapped)."""
+    seed: int = 0
+    """Base random seed; seed i of a run uses fold_in(PRNGKey(seed), i)."""
+    steps: int = 1_000_000
+    """Env steps per seed."""
+    batch_size: int = 256
+    """Batch size of every update."""
+    warmup_steps: int = 5_000
+    """Initial env steps with uniform random actions and no updates (fills the buffers)."""
+    chunk_steps: int = 1_000
+    """Env steps per compiled lax.scan call; must divide eval_every."""
+    eval_every: int = 10_000
+    """Env steps between evaluations (and metric rows)."""
+    eval_episodes: int = 100
+    """Episodes from uniform valid initial states per evaluation and seed."""
+    forward: SACConfig = SACConfig(learning_rate=1e-4)
+    """Forward policy (sparse task reward)."""
+    reset: SACConfig = SACConfig(learning_rate=3e-5)
+    """Reset policy (RND novelty reward)."""
+    rnd: RNDConfig = RNDConfig()
+    """Novelty model of the reset policy."""
+    disc: DiscriminatorConfig = DiscriminatorConfig()
+    """Success discriminator."""
+    curriculum: CurriculumConfig = CurriculumConfig()
+    """Phase switching."""
+    buffer: BufferConfig = BufferConfig()
+    """Replay buffers."""
+
+
+def _field_types(cls) -> dict[str, Any]:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def _is_dataclass_type(tp) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def valid_keys(cls=Config, prefix: str = "") -> list[str]:
+    """Every settable dotted key, e.g. ``curriculum.lambda1``."""
+    keys = []
+    for name, tp in _field_types(cls).items():
+        if _is_dataclass_type(tp):
+            keys.extend(valid_keys(tp, f"{prefix}{name}."))
+        else:
+            keys.append(f"{prefix}{name}")
+    return keys
+
+
+class ConfigError(ValueError):
+    """A bad config key or value."""
+
+
+def _coerce(value: Any, tp, key: str) -> Any:
+    """Convert a TOML value or a --set string to the field's type."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None or (isinstance(value, str) and value.lower() in ("none", "null", "")):
+            return None
+        return _coerce(value, args[0], key)
+    if origin is tuple:
+        (inner, _) = typing.get_args(tp)
+        if isinstance(value, str):
+            value = [v for v in value.replace("(", "").replace(")", "").split(",") if v.strip()]
+        return tuple(_coerce(v, inner, key) for v in value)
+    try:
+        if tp is bool:
+            if isinstance(value, str):
+                if value.lower() in ("true", "1", "yes"):
+                    return True
+                if value.lower() in ("false", "0", "no"):
+                    return False
+                raise ValueError(value)
+            return bool(value)
+        if tp is int:
+            if isinstance(value, float) and not value.is_integer():
+                raise ValueError(value)
+            return int(float(value)) if isinstance(value, str) else int(value)
+        if tp is float:
+            return float(value)
+        if tp is str:
+            return str(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{key}: cannot read {value!r} as {tp.__name__}") from None
+    raise ConfigError(f"{key}: unsupported field type {tp}")
+
+
+def _apply(cfg, updates: dict[str, Any], prefix: str = ""):
+    types_ = _field_types(type(cfg))
+    changes = {}
+    for name, value in updates.items():
+        key = f"{prefix}{name}"
+        if name not in types_:
+            raise ConfigError(f"unknown config key {key!r}; valid keys: {', '.join(valid_keys())}")
+        tp = types_[name]
+        if _is_dataclass_type(tp):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{key} is a section; set its fields, e.g. {key}.<field>=...")
+            changes[name] = _apply(getattr(cfg, name), value, f"{key}.")
+        else:
+            changes[name] = _coerce(value, tp, key)
+    return dataclasses.replace(cfg, **changes)
+
+
+def parse_overrides(pairs: list[str]) -> dict[str, Any]:
+    """``["a.b=1", "c=x"]`` -> ``{"a": {"b": "1"}, "c": "x"}``."""
+    nested: dict[str, Any] = {}
+    for pair in pairs:
+        if "=" not in pair:
+            raise ConfigError(f"--set expects key=value, got {pair!r}")
+        key, value = pair.split("=", 1)
+        parts = key.strip().split(".")
+        node = nested
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {key}: {part} is not a section")
+        node[parts[-1]] = value.strip()
+    return nested
+
+
+def resolve_config_path(name: str | Path) -> Path:
+    """A config file path, or a name in configs/ (with or without .toml)."""
+    path = Path(name)
+    for candidate in (path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.toml"):
+        if candidate.is_file():
+            return candidate
+    available = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
+    raise ConfigError(f"config file {str(name)!r} not found; configs/ has: {available}")
+
+
+def load(
+    config_file: str | Path | None = None,
+    overrides: list[str] | None = None,
+    **fields: Any,
+) -> Config:
+    """Defaults, then a TOML file, then ``key=value`` overrides, then keyword fields."""
+    cfg = Config()
+    if config_file is not None:
+        with open(resolve_config_path(config_file), "rb") as f:
+            cfg = _apply(cfg, tomllib.load(f))
+    if overrides:
+        cfg = _apply(cfg, parse_overrides(overrides))
+    if fields:
+        cfg = _apply(cfg, fields)
+    validate(cfg)
+    return cfg
+
+
+def from_dict(data: dict[str, Any]) -> Config:
+    """Rebuild a Config saved by :func:`to_dict`."""
+    cfg = _apply(Config(), data)
+    validate(cfg)
+    return cfg
+
+
+def to_dict(cfg: Config) -> dict[str, Any]:
+    return dataclasses.asdict(cfg)
+
+
+def to_json(cfg: Config) -> str:
+    return json.dumps(to_dict(cfg), indent=2)
+
+
+def validate(cfg: Config) -> None:
+    """Reject impossible values with a message naming the key."""
+
+    def need(ok: bool, message: str):
+        if not ok:
+            raise ConfigError(message)
+
+    need(cfg.seeds >= 1, f"seeds must be >= 1, got {cfg.seeds}")
+    need(cfg.steps >= 1, f"steps must be >= 1, got {cfg.steps}")
+    need(cfg.batch_size >= 1, f"batch_size must be >= 1, got {cfg.batch_size}")
+    need(cfg.warmup_steps >= 0, f"warmup_steps must be >= 0, got {cfg.warmup_steps}")
+    need(cfg.chunk_steps >= 1, f"chunk_steps must be >= 1, got {cfg.chunk_steps}")
+    need(cfg.eval_every >= 1, f"eval_every must be >= 1, got {cfg.eval_every}")
+    need(
+        cfg.eval_every % cfg.chunk_steps == 0,
+        f"chunk_steps ({cfg.chunk_steps}) must divide eval_every ({cfg.eval_every})",
+    )
+    need(cfg.eval_episodes >= 1, f"eval_episodes must be >= 1, got {cfg.eval_episodes}")
+    c = cfg.curriculum
+    need(0.0 <= c.lambda1 <= 1.0, f"curriculum.lambda1 must lie in [0, 1], got {c.lambda1}")
+    need(0.0 <= c.lambda2 <= 1.0, f"curriculum.lambda2 must lie in [0, 1], got {c.lambda2}")
+    need(c.lambda1 <= c.lambda2, f"curriculum.lambda1 ({c.lambda1}) must be <= lambda2 ({c.lambda2})")
+    for name in ("reset_steps", "forward_steps"):
+        value = getattr(c, name)
+        need(value is None or value >= 1, f"curriculum.{name} must be >= 1 or unset, got {value}")
+    need(cfg.buffer.capacity >= 1, f"buffer.capacity must be >= 1, got {cfg.buffer.capacity}")
+    for section in ("forward", "reset"):
+        s = getattr(cfg, section)
+        need(s.learning_rate > 0, f"{section}.learning_rate must be > 0")
+        need(0.0 <= s.discount <= 1.0, f"{section}.discount must lie in [0, 1]")
+        need(0.0 < s.tau <= 1.0, f"{section}.tau must lie in (0, 1]")
+        need(s.alpha >= 0.0, f"{section}.alpha must be >= 0")
+    for section in ("forward", "reset", "rnd", "disc"):
+        sizes = getattr(cfg, section).hidden_sizes
+        need(len(sizes) >= 1 and all(w >= 1 for w in sizes), f"{section}.hidden_sizes must be positive")
+
+
+@dataclasses.dataclass(frozen=True)
+class Derived:
+    """Values that follow from the config and the env."""
+
+    reset_steps: int
+    forward_steps: int
+    buffer_capacity: int
+
+
+def derived(cfg: Config, max_episode_steps: int) -> Derived:
+    c = cfg.curriculum
+    forward_steps = c.forward_steps or max_episode_steps
+    capacity = min(cfg.buffer.capacity, cfg.steps)
+    if capacity < forward_steps:
+        raise ConfigError(
+            f"buffer.capacity ({cfg.buffer.capacity}) and steps ({cfg.steps}) must be at least "
+            f"the forward phase length ({forward_steps}), so one trial fits its buffer"
+        )
+    return Derived(
+        reset_steps=c.reset_steps or max_episode_steps,
+        forward_steps=forward_steps,
+        buffer_capacity=capacity,
+    )

@@ -1,0 +1,203 @@
+"""The host loop: compile once, run chunks, evaluate, log, show progress.
+
+Nothing here runs inside the compiled step; it only moves small metric arrays
+to the host between chunks.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from arl_jax import __version__
+from arl_jax.config import Config, ConfigError, to_dict
+from arl_jax.trainer import Trainer
+
+EVAL_KEY_TAG = 0x5EED  # separates evaluation keys from training keys
+
+
+def versions() -> dict[str, str]:
+    import flax
+    import mujoco
+    import optax
+
+    return {
+        "arl_jax": __version__,
+        "jax": jax.__version__,
+        "mujoco": mujoco.__version__,
+        "flax": flax.__version__,
+        "optax": optax.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def available_memory(device: jax.Device) -> int | None:
+    """Bytes a new allocation may take on ``device`` (None if unknown)."""
+    if device.platform == "cpu":
+        import psutil
+
+        return psutil.virtual_memory().available
+    stats = device.memory_stats() or {}
+    if "bytes_limit" in stats:
+        return stats["bytes_limit"] - stats.get("bytes_in_use", 0)
+    return None
+
+
+def check_memory(trainer: Trainer, device: jax.Device) -> None:
+    """Fail before allocating when the buffers cannot fit."""
+    need = trainer.buffer_bytes()
+    have = available_memory(device)
+    if have is not None and need > 0.8 * have:
+        cfg = trainer.cfg
+        per_slot = need / (2 * cfg.seeds * trainer.derived.buffer_capacity)
+        fits = int(0.8 * have / (2 * cfg.seeds * per_slot))
+        raise ConfigError(
+            f"replay buffers need {need / 2**30:.1f} GiB ({cfg.seeds} seeds x 2 buffers x "
+            f"{trainer.derived.buffer_capacity:,} transitions) but {device.platform} has "
+            f"{have / 2**30:.1f} GiB free; use fewer seeds or --set buffer.capacity={fits:,}".replace(",", "")
+        )
+
+
+def reduce_chunk(metrics: dict) -> dict:
+    """Per seed, the sum and count of non-NaN values over the chunk's steps."""
+    return {
+        k: (jnp.nansum(v, axis=-1), jnp.sum(~jnp.isnan(v), axis=-1).astype(jnp.float32))
+        for k, v in metrics.items()
+    }
+
+
+class MetricLog:
+    """Accumulates chunk metrics between log steps; writes metrics.jsonl rows."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.sums: dict[str, np.ndarray] = {}
+        self.counts: dict[str, np.ndarray] = {}
+
+    def add(self, reduced: dict) -> None:
+        for k, (s, c) in jax.device_get(reduced).items():
+            self.sums[k] = self.sums.get(k, 0.0) + s
+            self.counts[k] = self.counts.get(k, 0.0) + c
+
+    def means(self) -> dict[str, np.ndarray]:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = {k: self.sums[k] / self.counts[k] for k in self.sums}
+        self.sums, self.counts = {}, {}
+        return out
+
+    def write(self, rows: list[dict]) -> None:
+        with open(self.path, "a") as f:
+            for row in rows:
+                f.write(json.dumps(row) + "\n")
+
+
+def _clean(value):
+    value = float(value)
+    return None if math.isnan(value) else value
+
+
+def train(cfg: Config, out_dir: str | Path, progress: bool = True) -> Path:
+    """Train ``cfg`` and write the run directory; returns its path."""
+    trainer = Trainer(cfg)
+    device = jax.devices()[0]
+    check_memory(trainer, device)
+    if cfg.steps % cfg.chunk_steps:
+        raise ConfigError(f"steps ({cfg.steps}) must be a multiple of chunk_steps ({cfg.chunk_steps})")
+
+    run_dir = Path(out_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    metrics_path = run_dir / "metrics.jsonl"
+    if metrics_path.exists() and metrics_path.stat().st_size:
+        raise ConfigError(f"{run_dir} already holds a run (metrics.jsonl); choose another --out")
+    meta = {
+        "config": to_dict(cfg),
+        "derived": vars(trainer.derived),
+        "env": trainer.env.describe(),
+        "versions": versions(),
+        "device": str(device),
+        "command": " ".join(sys.argv),
+    }
+    (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
+
+    seed_keys = trainer.seed_keys()
+    eval_base = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), EVAL_KEY_TAG)
+    seed_index = jnp.arange(cfg.seeds)
+
+    init = jax.jit(jax.vmap(trainer.init))
+    run_chunk = jax.jit(
+        lambda s: (lambda out: (out[0], reduce_chunk(out[1])))(jax.vmap(trainer.chunk)(s)), donate_argnums=0
+    )
+    evaluate = jax.jit(jax.vmap(trainer.evaluate))
+
+    log = MetricLog(metrics_path)
+    state = init(seed_keys)
+    n_chunks = cfg.steps // cfg.chunk_steps
+    bar = tqdm(
+        total=cfg.steps,
+        unit="step",
+        disable=not progress,
+        dynamic_ncols=True,
+        desc=f"{cfg.method} {cfg.env} x{cfg.seeds}",
+    )
+    start = time.time()
+    last_time, last_step = start, 0
+
+    def log_step(step: int) -> None:
+        nonlocal last_time, last_step
+        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.fold_in(eval_base, step), i))(seed_index)
+        result = jax.device_get(evaluate(state, keys))
+        counters = jax.device_get(state.counters)
+        lambdas = jax.device_get((state.curriculum.lambda1, state.curriculum.lambda2))
+        train_means = log.means()
+        now = time.time()
+        sps = (step - last_step) * cfg.seeds / max(now - last_time, 1e-9)
+        last_time, last_step = now, step
+        rows = []
+        for i in range(cfg.seeds):
+            row = {
+                "step": step,
+                "seed": i,
+                "time": now - start,
+                "seed_steps_per_second": sps,
+                "curriculum/lambda1": float(lambdas[0][i]),
+                "curriculum/lambda2": float(lambdas[1][i]),
+                "curriculum/manual_resets": int(counters.manual_resets[i]),
+                "curriculum/trials": int(counters.trials[i]),
+                "curriculum/successes": int(counters.successes[i]),
+                "curriculum/nonfinite_resets": int(counters.nonfinite_resets[i]),
+                "curriculum/total_reset_steps": int(counters.reset_steps[i]),
+            }
+            row.update({k: _clean(v[i]) for k, v in result.items()})
+            row.update({k: _clean(v[i]) for k, v in train_means.items()})
+            rows.append(row)
+        log.write(rows)
+        bar.set_postfix(
+            sps=f"{sps:,.0f}",
+            SR=f"{np.mean(result['eval/success_rate']):.2f}",
+            MR=f"{np.mean(counters.manual_resets):.0f}",
+        )
+
+    try:
+        log_step(0)
+        for i in range(n_chunks):
+            state, reduced = run_chunk(state)
+            log.add(reduced)
+            step = (i + 1) * cfg.chunk_steps
+            bar.update(cfg.chunk_steps)
+            if step % cfg.eval_every == 0 or step == cfg.steps:
+                log_step(step)
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"interrupted; metrics up to the last log step are in {metrics_path}", file=sys.stderr)
+        raise
+    bar.close()
+    return run_dir

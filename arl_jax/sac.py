@@ -1,0 +1,114 @@
+"""Soft actor-critic with a fixed temperature: init, act, update as pure functions."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from arl_jax.config import SACConfig
+from arl_jax.networks import Actor, TwinCritic, sample_tanh_gaussian
+
+
+@struct.dataclass
+class Transition:
+    """A batch of transitions. ``terminal`` is 1 only at a true task terminal."""
+
+    obs: jax.Array  # [B, obs_dim]
+    action: jax.Array  # [B, act_dim]
+    reward: jax.Array  # [B]
+    next_obs: jax.Array  # [B, obs_dim]
+    terminal: jax.Array  # [B]
+
+
+@struct.dataclass
+class SACState:
+    actor_params: dict
+    critic_params: dict
+    target_critic_params: dict
+    actor_opt_state: optax.OptState
+    critic_opt_state: optax.OptState
+
+
+class SAC:
+    """Static parts of one SAC learner (networks, optimisers, hyperparameters)."""
+
+    def __init__(self, obs_size: int, action_size: int, cfg: SACConfig):
+        self.cfg = cfg
+        self.obs_size = obs_size
+        self.action_size = action_size
+        self.actor = Actor(cfg.hidden_sizes, action_size)
+        self.critic = TwinCritic(cfg.hidden_sizes)
+        self.optimizer = optax.adam(cfg.learning_rate, b1=cfg.adam_b1, b2=cfg.adam_b2)
+
+    def init(self, key: jax.Array) -> SACState:
+        key_actor, key_critic = jax.random.split(key)
+        obs = jnp.zeros((1, self.obs_size))
+        action = jnp.zeros((1, self.action_size))
+        actor_params = self.actor.init(key_actor, obs)
+        critic_params = self.critic.init(key_critic, obs, action)
+        return SACState(
+            actor_params=actor_params,
+            critic_params=critic_params,
+            target_critic_params=critic_params,
+            actor_opt_state=self.optimizer.init(actor_params),
+            critic_opt_state=self.optimizer.init(critic_params),
+        )
+
+    def sample_action(self, actor_params, obs: jax.Array, key: jax.Array) -> jax.Array:
+        mean, log_std = self.actor.apply(actor_params, obs)
+        return sample_tanh_gaussian(mean, log_std, key)[0]
+
+    def deterministic_action(self, actor_params, obs: jax.Array) -> jax.Array:
+        mean, _ = self.actor.apply(actor_params, obs)
+        return jnp.tanh(mean)
+
+    def q_value(self, critic_params, obs: jax.Array, action: jax.Array) -> jax.Array:
+        """The smaller of the twin critics' values."""
+        return jnp.min(self.critic.apply(critic_params, obs, action), axis=0)
+
+    def update(self, state: SACState, batch: Transition, key: jax.Array):
+        """One gradient step of critics then actor, then the Polyak target update."""
+        cfg = self.cfg
+        key_next, key_pi = jax.random.split(key)
+
+        mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
+        next_action, next_logp = sample_tanh_gaussian(mean, log_std, key_next)
+        next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
+        target = batch.reward + cfg.discount * (1.0 - batch.terminal) * (next_q - cfg.alpha * next_logp)
+        target = jax.lax.stop_gradient(target)
+
+        def critic_loss_fn(params):
+            q = self.critic.apply(params, batch.obs, batch.action)  # [2, B]
+            return 0.5 * jnp.mean(jnp.sum((q - target) ** 2, axis=0)), q
+
+        (critic_loss, q), critic_grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(state.critic_params)
+        updates, critic_opt_state = self.optimizer.update(critic_grads, state.critic_opt_state)
+        critic_params = optax.apply_updates(state.critic_params, updates)
+
+        def actor_loss_fn(params):
+            mean, log_std = self.actor.apply(params, batch.obs)
+            action, logp = sample_tanh_gaussian(mean, log_std, key_pi)
+            q_pi = self.q_value(critic_params, batch.obs, action)
+            return jnp.mean(cfg.alpha * logp - q_pi), logp
+
+        (actor_loss, logp), actor_grads = jax.value_and_grad(actor_loss_fn, has_aux=True)(state.actor_params)
+        updates, actor_opt_state = self.optimizer.update(actor_grads, state.actor_opt_state)
+        actor_params = optax.apply_updates(state.actor_params, updates)
+
+        target_critic_params = optax.incremental_update(critic_params, state.target_critic_params, cfg.tau)
+        new_state = SACState(
+            actor_params=actor_params,
+            critic_params=critic_params,
+            target_critic_params=target_critic_params,
+            actor_opt_state=actor_opt_state,
+            critic_opt_state=critic_opt_state,
+        )
+        metrics = {
+            "critic_loss": critic_loss,
+            "actor_loss": actor_loss,
+            "q": jnp.mean(q),
+            "entropy": -jnp.mean(logp),
+        }
+        return new_state, metrics

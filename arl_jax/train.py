@@ -1,0 +1,73 @@
+"""Command line: ``python -m arl_jax.train --env maze2d_1way --seeds 10``.
+
+Config is built from the defaults (the paper's Table I), then ``--config FILE``
+(a TOML file, or a name in configs/), then each ``--set key=value``, then the
+dedicated flags (--env, --method, --seeds, --steps, --seed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import envs
+from arl_jax import config as config_lib
+from arl_jax.curriculum import RULES
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m arl_jax.train",
+        description="Train autonomous RL (reset-free) agents, all seeds in one jitted, vmapped program.",
+        epilog="Settable keys for --set: " + ", ".join(config_lib.valid_keys()),
+    )
+    p.add_argument("--env", choices=envs.names(), help="environment (default: from config, maze2d_1way)")
+    p.add_argument("--method", choices=sorted(RULES), help="curriculum method (default: ours)")
+    p.add_argument("--seeds", type=int, help="seeds trained in parallel (default 10)")
+    p.add_argument("--steps", type=int, help="env steps per seed (default 1,000,000)")
+    p.add_argument("--seed", type=int, help="base random seed (default 0)")
+    p.add_argument("--config", help="TOML config file, or a name in configs/ (e.g. tiny, cpu)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config value, e.g. --set curriculum.lambda1=0.2 (repeatable)",
+    )
+    p.add_argument("--out", help="run directory (default: runs/<env>-<method>-<time>)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    flags = {
+        k: v
+        for k, v in (
+            ("env", args.env),
+            ("method", args.method),
+            ("seeds", args.seeds),
+            ("steps", args.steps),
+            ("seed", args.seed),
+        )
+        if v is not None
+    }
+    try:
+        cfg = config_lib.load(args.config, args.set, **flags)
+        out = args.out or Path("runs") / f"{cfg.env}-{cfg.method}-{time.strftime('%Y%m%d-%H%M%S')}"
+        from arl_jax.runner import train  # imports jax; after argument errors are reported
+
+        run_dir = train(cfg, out, progress=not args.no_progress)
+    except (config_lib.ConfigError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    print(f"run directory: {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

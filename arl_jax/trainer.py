@@ -1,0 +1,285 @@
+"""TrainState, its init, the one training step, the scanned chunk and evaluation.
+
+Everything a seed owns lives in one :class:`TrainState`. :meth:`Trainer.step`
+is one env step of Algorithm 1 for one seed (phase logic, env step, buffer
+writes, relabeling and every update) as a pure function; :meth:`Trainer.chunk`
+scans it and is vmapped over seeds and jitted once.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+import envs
+from arl_jax import buffer as buffer_lib
+from arl_jax.config import Config, derived
+from arl_jax.curriculum import Signals, get_rule
+from arl_jax.discriminator import Discriminator, DiscriminatorState
+from arl_jax.evaluate import evaluate_policy
+from arl_jax.rnd import RND, RNDState
+from arl_jax.sac import SAC, SACState, Transition
+
+RESET, FORWARD = 0, 1
+
+
+@struct.dataclass
+class Curriculum:
+    phase: jax.Array  # () int32, RESET or FORWARD
+    phase_steps: jax.Array  # () int32, steps taken in the current phase
+    trial: jax.Array  # () int32, id of the current (or next) trial
+    trial_start: jax.Array  # () int32, forward-buffer slot of the current trial's first step
+    lambda1: jax.Array  # () float32, per seed so one program can sweep ranges
+    lambda2: jax.Array  # () float32
+
+
+@struct.dataclass
+class Counters:
+    env_steps: jax.Array  # () int32
+    trials: jax.Array  # () int32, finished trials
+    successes: jax.Array  # () int32, finished trials that reached the goal
+    manual_resets: jax.Array  # () int32, MR
+    nonfinite_resets: jax.Array  # () int32, resets after NaN/inf physics (not in MR)
+    reset_steps: jax.Array  # () int32, steps spent in the reset phase
+
+
+@struct.dataclass
+class TrainState:
+    """Everything one seed owns. Under vmap every leaf gains a leading seed axis."""
+
+    forward: SACState
+    reset: SACState
+    rnd: RNDState
+    disc: DiscriminatorState
+    forward_buffer: buffer_lib.Buffer
+    reset_buffer: buffer_lib.Buffer
+    env: envs.EnvState
+    curriculum: Curriculum
+    counters: Counters
+    key: jax.Array  # raw uint32[2] key data
+
+
+def _select(pred: jax.Array, new, old):
+    """``new`` where ``pred`` else ``old``, leaf by leaf (a scalar predicate)."""
+    return jax.tree.map(lambda a, b: jnp.where(pred, a, b), new, old)
+
+
+def _masked(metrics: dict, prefix: str, keep: jax.Array) -> dict:
+    """Namespaced metrics, NaN where the update did not happen (the host takes nanmeans)."""
+    return {f"{prefix}/{k}": jnp.where(keep, v, jnp.nan) for k, v in metrics.items()}
+
+
+class Trainer:
+    """The static parts of a run (env, learners, rule, sizes); pure methods over TrainState."""
+
+    def __init__(self, cfg: Config, env: envs.Env | None = None):
+        self.cfg = cfg
+        self.env = env if env is not None else envs.make(cfg.env)
+        self.rule = get_rule(cfg.method)
+        self.derived = derived(cfg, self.env.max_episode_steps)
+        obs_size, act_size = self.env.observation_size, self.env.action_size
+        self.forward_sac = SAC(obs_size, act_size, cfg.forward)
+        self.reset_sac = SAC(obs_size, act_size, cfg.reset)
+        self.rnd = RND(obs_size, cfg.rnd)
+        self.disc = Discriminator(obs_size, act_size, cfg.disc)
+
+    def buffer_bytes(self) -> int:
+        """Host or device bytes the buffers of all seeds need."""
+        per = buffer_lib.nbytes(self.derived.buffer_capacity, self.env.observation_size, self.env.action_size)
+        return 2 * self.cfg.seeds * per
+
+    def seed_keys(self) -> jax.Array:
+        """``[seeds, 2]``: seed i's key depends on the base seed and i only, not on the seed count."""
+        base = jax.random.PRNGKey(self.cfg.seed)
+        return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(self.cfg.seeds))
+
+    def init(self, key: jax.Array, lambda1=None, lambda2=None) -> TrainState:
+        """A fresh TrainState for one seed."""
+        cfg = self.cfg
+        k_forward, k_reset, k_rnd, k_disc, k_env, k_run = jax.random.split(key, 6)
+        capacity = self.derived.buffer_capacity
+        obs_size, act_size = self.env.observation_size, self.env.action_size
+        zero = jnp.zeros((), jnp.int32)
+        return TrainState(
+            forward=self.forward_sac.init(k_forward),
+            reset=self.reset_sac.init(k_reset),
+            rnd=self.rnd.init(k_rnd),
+            disc=self.disc.init(k_disc),
+            forward_buffer=buffer_lib.init(capacity, obs_size, act_size),
+            reset_buffer=buffer_lib.init(capacity, obs_size, act_size),
+            env=self.env.sample_initial_state(k_env),
+            curriculum=Curriculum(
+                phase=jnp.int32(RESET),
+                phase_steps=zero,
+                trial=zero,
+                trial_start=zero,
+                lambda1=jnp.float32(cfg.curriculum.lambda1 if lambda1 is None else lambda1),
+                lambda2=jnp.float32(cfg.curriculum.lambda2 if lambda2 is None else lambda2),
+            ),
+            counters=Counters(zero, zero, zero, zero, zero, zero),
+            key=k_run,
+        )
+
+    def step(self, state: TrainState) -> tuple[TrainState, dict]:
+        """One env step of Algorithm 1 for one seed."""
+        cfg, env, der = self.cfg, self.env, self.derived
+        cur, cnt = state.curriculum, state.counters
+        (
+            key,
+            k_forward_act,
+            k_reset_act,
+            k_random_act,
+            k_forward_batch,
+            k_reset_batch,
+            k_forward_update,
+            k_reset_update,
+            k_manual_reset,
+        ) = jax.random.split(state.key, 9)
+        obs = state.env.obs
+
+        # Actions of both policies; uniform random ones during the warm-up.
+        warm = cnt.env_steps < cfg.warmup_steps
+        random_action = jax.random.uniform(k_random_act, (env.action_size,), minval=-1.0, maxval=1.0)
+        forward_action = jnp.where(
+            warm,
+            random_action,
+            self.forward_sac.sample_action(state.forward.actor_params, obs, k_forward_act),
+        )
+        reset_action = jnp.where(
+            warm, random_action, self.reset_sac.sample_action(state.reset.actor_params, obs, k_reset_act)
+        )
+
+        # Phase logic: the reset phase may hand over before acting (Algorithm 1, lines 7-10).
+        disc_prob = self.disc.prob(state.disc, obs, reset_action)
+        in_reset = cur.phase == RESET
+        signals = Signals(
+            disc_prob=disc_prob,
+            lambda1=cur.lambda1,
+            lambda2=cur.lambda2,
+            reset_steps=cur.phase_steps,
+            max_reset_steps=der.reset_steps,
+        )
+        trial_begins = in_reset & self.rule.hand_over(signals)
+        forward_now = ~in_reset | trial_begins
+        forward_steps_before = jnp.where(trial_begins, 0, cur.phase_steps)
+        action = jnp.where(forward_now, forward_action, reset_action)
+
+        next_env = env.step(state.env, action)
+        next_obs = next_env.obs
+        finite = env.is_finite(next_env)
+        success = env.success(next_env) & finite
+        safe_next_obs = jnp.where(finite, next_obs, obs)
+
+        # Buffers: each phase writes its own; nothing non-finite is stored.
+        rnd_state = state.rnd
+        intrinsic, rnd_state, raw_bonus = self.rnd.reward(rnd_state, safe_next_obs, ~forward_now & finite)
+        trial_start = jnp.where(trial_begins, state.forward_buffer.ptr, cur.trial_start)
+        forward_buffer = buffer_lib.add(
+            state.forward_buffer,
+            Transition(
+                obs, forward_action, success.astype(jnp.float32), safe_next_obs, success.astype(jnp.float32)
+            ),
+            cur.trial,
+            forward_now & finite,
+        )
+        reset_buffer = buffer_lib.add(
+            state.reset_buffer,
+            Transition(obs, reset_action, intrinsic, safe_next_obs, jnp.float32(0.0)),
+            cur.trial,
+            ~forward_now & finite,
+        )
+
+        # Trial end: relabel all its transitions with its outcome (the self-supervised labels).
+        trial_length = forward_steps_before + forward_now.astype(jnp.int32) * finite.astype(jnp.int32)
+        trial_ends = forward_now & (success | (trial_length >= der.forward_steps) | ~finite)
+        forward_buffer = buffer_lib.relabel(
+            forward_buffer, trial_start, trial_length, success, trial_ends, der.forward_steps
+        )
+
+        # Manual reset after a failed trial; a non-finite state is reset too but counted apart.
+        manual = trial_ends & finite & self.rule.manual_reset_after_trial(success)
+        must_reset = manual | ~finite
+        env_state = _select(must_reset, env.sample_initial_state(k_manual_reset), next_env)
+
+        phase_steps = jnp.where(trial_begins, 1, cur.phase_steps + 1)
+        back_to_reset = trial_ends | (~finite & ~forward_now)
+        curriculum = cur.replace(
+            phase=jnp.where(back_to_reset, RESET, jnp.where(forward_now, FORWARD, RESET)).astype(jnp.int32),
+            phase_steps=jnp.where(back_to_reset, 0, phase_steps).astype(jnp.int32),
+            trial=cur.trial + trial_ends.astype(jnp.int32),
+            trial_start=trial_start,
+        )
+        counters = Counters(
+            env_steps=cnt.env_steps + 1,
+            trials=cnt.trials + trial_ends.astype(jnp.int32),
+            successes=cnt.successes + (trial_ends & success).astype(jnp.int32),
+            manual_resets=cnt.manual_resets + manual.astype(jnp.int32),
+            nonfinite_resets=cnt.nonfinite_resets + (~finite).astype(jnp.int32),
+            reset_steps=cnt.reset_steps + (~forward_now).astype(jnp.int32),
+        )
+
+        # Updates: one gradient step for the role that acted (Algorithm 1, lines 14-15 and 21-24).
+        learning = ~warm
+        update_forward = learning & forward_now & (forward_buffer.size >= cfg.batch_size)
+        update_reset = learning & ~forward_now & (reset_buffer.size >= cfg.batch_size)
+
+        forward_batch, labels = buffer_lib.sample(forward_buffer, k_forward_batch, cfg.batch_size)
+        new_forward, forward_metrics = self.forward_sac.update(state.forward, forward_batch, k_forward_update)
+        new_disc, disc_metrics = self.disc.update(
+            state.disc,
+            forward_batch.obs,
+            forward_batch.action,
+            jnp.maximum(labels, 0.0),
+            (labels != buffer_lib.UNLABELLED).astype(jnp.float32),
+        )
+        reset_batch, _ = buffer_lib.sample(reset_buffer, k_reset_batch, cfg.batch_size)
+        new_reset, reset_metrics = self.reset_sac.update(state.reset, reset_batch, k_reset_update)
+        new_rnd, rnd_metrics = self.rnd.update(rnd_state, reset_batch.next_obs)
+
+        new_state = TrainState(
+            forward=_select(update_forward, new_forward, state.forward),
+            reset=_select(update_reset, new_reset, state.reset),
+            rnd=_select(update_reset, new_rnd, rnd_state),
+            disc=_select(update_forward, new_disc, state.disc),
+            forward_buffer=forward_buffer,
+            reset_buffer=reset_buffer,
+            env=env_state,
+            curriculum=curriculum,
+            counters=counters,
+            key=key,
+        )
+        nan = jnp.float32(jnp.nan)
+        metrics = {
+            **_masked(forward_metrics, "forward", update_forward),
+            **_masked(reset_metrics, "reset", update_reset),
+            **_masked(rnd_metrics, "rnd", update_reset),
+            **_masked(disc_metrics, "disc", update_forward),
+            "reset/rnd_bonus": jnp.where(~forward_now, raw_bonus, nan),
+            "reset/intrinsic_reward": jnp.where(~forward_now, intrinsic, nan),
+            "curriculum/forward_fraction": forward_now.astype(jnp.float32),
+            "curriculum/reset_fraction": (~forward_now).astype(jnp.float32),
+            "curriculum/disc_prob": jnp.where(in_reset, disc_prob, nan),
+            "curriculum/trial_success": jnp.where(trial_ends, success.astype(jnp.float32), nan),
+            "curriculum/trial_length": jnp.where(trial_ends, trial_length.astype(jnp.float32), nan),
+            "curriculum/reset_length": jnp.where(trial_begins, cur.phase_steps.astype(jnp.float32), nan),
+            "train/reward": success.astype(jnp.float32),
+        }
+        return new_state, metrics
+
+    def chunk(self, state: TrainState) -> tuple[TrainState, dict]:
+        """``cfg.chunk_steps`` steps of one seed; metrics stacked ``[chunk_steps]``."""
+        return jax.lax.scan(lambda s, _: self.step(s), state, None, length=self.cfg.chunk_steps)
+
+    def evaluate(self, state: TrainState, key: jax.Array) -> dict:
+        """AS and SR of one seed's deterministic forward policy from uniform valid states."""
+        params = state.forward.actor_params
+        result = evaluate_policy(
+            self.env,
+            lambda obs: self.forward_sac.deterministic_action(params, obs),
+            key,
+            self.cfg.eval_episodes,
+            self.env.max_episode_steps,
+            initial="valid",
+        )
+        return {f"eval/{k}": v for k, v in result.items()}

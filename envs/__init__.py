@@ -1,0 +1,32 @@
+"""MJX environments for autonomous RL. Never imports arl_jax.
+
+``envs.make(name)`` builds an env by name; ``envs.names()`` lists them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from envs.base import Env, EnvState
+from envs.maze2d import Maze2d
+
+_REGISTRY: dict[str, Callable[[], Env]] = {
+    "maze2d_1way": lambda: Maze2d("1way"),
+    "maze2d_2way": lambda: Maze2d("2way"),
+    "maze2d_4way": lambda: Maze2d("4way"),
+}
+
+
+def names() -> list[str]:
+    """Names accepted by :func:`make`."""
+    return sorted(_REGISTRY)
+
+
+def make(name: str) -> Env:
+    """Build the env called ``name``; unknown names raise ValueError listing the valid ones."""
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown env {name!r}; valid envs: {', '.join(names())}")
+    return _REGISTRY[name]()
+
+
+__all__ = ["Env", "EnvState", "make", "names"]

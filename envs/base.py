@@ -1,0 +1,118 @@
+"""The env contract shared by every arl-jax environment, and small MJX helpers.
+
+An env is a stateless object with pure methods over an :class:`EnvState`. It
+never resets itself: when an episode or a trial ends is the curriculum's
+decision, made by the trainer, which calls ``sample_initial_state`` (a manual
+reset) or simply keeps stepping (a reset-free continuation).
+"""
+
+from __future__ import annotations
+
+import abc
+import contextlib
+import io
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from flax import struct
+
+# mujoco.mjx prints "Failed to import warp" to stdout when the optional warp
+# backend is missing; that line would corrupt anything parsing our stdout.
+with contextlib.redirect_stdout(io.StringIO()):
+    from mujoco import mjx
+
+
+@struct.dataclass
+class EnvState:
+    """State of one env instance.
+
+    Attributes:
+      data: MJX physics state (qpos, qvel, ctrl, and derived quantities).
+      obs: observation of ``data``, ``[observation_size]``.
+    """
+
+    data: mjx.Data
+    obs: jax.Array
+
+
+class Env(abc.ABC):
+    """Base class: model loading, stepping and state setting for MJX envs.
+
+    Subclasses set ``observation_size``, ``action_size``, ``max_episode_steps``,
+    ``n_substeps`` and implement ``_observe``, ``success``,
+    ``sample_valid_state`` and ``sample_initial_state``.
+    """
+
+    name: str = "env"
+    observation_size: int
+    action_size: int
+    max_episode_steps: int
+    n_substeps: int = 1
+
+    def __init__(self, mj_model: mujoco.MjModel):
+        self.mj_model = mj_model
+        self.mjx_model = mjx.put_model(mj_model)
+        self._data_template = mjx.make_data(self.mjx_model)
+
+    @property
+    def dt(self) -> float:
+        """Control time step in seconds."""
+        return float(self.mj_model.opt.timestep) * self.n_substeps
+
+    def set_state(self, qpos: jax.Array, qvel: jax.Array) -> EnvState:
+        """An EnvState with the given joint positions and velocities, zero control."""
+        data = self._data_template.replace(qpos=qpos, qvel=qvel)
+        return EnvState(data=data, obs=self._observe(data))
+
+    def reset(self, key: jax.Array) -> EnvState:
+        """A draw from the task's fixed initial distribution (alias of sample_initial_state)."""
+        return self.sample_initial_state(key)
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        """Advance ``n_substeps`` physics steps with ``action`` clipped to [-1, 1]."""
+        data = state.data.replace(ctrl=self._ctrl(jnp.clip(action, -1.0, 1.0)))
+
+        def physics_step(d, _):
+            return self._post_physics(mjx.step(self.mjx_model, d)), None
+
+        data, _ = jax.lax.scan(physics_step, data, None, length=self.n_substeps)
+        return EnvState(data=data, obs=self._observe(data))
+
+    def is_finite(self, state: EnvState) -> jax.Array:
+        """False where physics blew up (NaN or inf in qpos or qvel)."""
+        return jnp.all(jnp.isfinite(state.data.qpos)) & jnp.all(jnp.isfinite(state.data.qvel))
+
+    def reward(self, state: EnvState) -> jax.Array:
+        """Sparse task reward: 1.0 where ``success(state)``, else 0.0."""
+        return self.success(state).astype(jnp.float32)
+
+    # Hooks for subclasses.
+    def _ctrl(self, action: jax.Array) -> jax.Array:
+        return action
+
+    def _post_physics(self, data: mjx.Data) -> mjx.Data:
+        return data
+
+    @abc.abstractmethod
+    def _observe(self, data: mjx.Data) -> jax.Array: ...
+
+    @abc.abstractmethod
+    def success(self, state: EnvState) -> jax.Array: ...
+
+    @abc.abstractmethod
+    def sample_valid_state(self, key: jax.Array) -> EnvState: ...
+
+    @abc.abstractmethod
+    def sample_initial_state(self, key: jax.Array) -> EnvState: ...
+
+    def describe(self) -> dict[str, Any]:
+        """Sizes and timing, for logs and checkpoints."""
+        return {
+            "name": self.name,
+            "observation_size": self.observation_size,
+            "action_size": self.action_size,
+            "max_episode_steps": self.max_episode_steps,
+            "dt": self.dt,
+        }

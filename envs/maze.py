@@ -1,0 +1,168 @@
+"""Maze layouts: parsing, cell <-> xy, path lengths, wall boxes, valid states.
+
+Shared by the point mass (maze2d) and the ant (antmaze). A layout is a list of
+equal-length strings: ``#`` wall, ``.`` or ``O`` free, ``G`` the goal cell
+(free). Row 0 is the top line of the string. Cell (row, col) has its centre at
+``x = col * scale``, ``y = (n_rows - 1 - row) * scale``, so a plot with y up
+looks like the string.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+LAYOUTS: dict[str, tuple[str, ...]] = {
+    "1way": (
+        "#######",
+        "#G....#",
+        "#####.#",
+        "#.....#",
+        "#.#####",
+        "#.....#",
+        "#######",
+    ),
+    "2way": (
+        "#######",
+        "#G....#",
+        "#.###.#",
+        "#.###.#",
+        "#.....#",
+        "#######",
+    ),
+    "4way": (
+        "#######",
+        "#.....#",
+        "#.#O#.#",
+        "#OOGOO#",
+        "#.#O#.#",
+        "#.....#",
+        "#######",
+    ),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Maze:
+    """Geometry of one layout at one scale (metres per cell)."""
+
+    layout: tuple[str, ...]
+    scale: float = 1.0
+
+    def __post_init__(self):
+        widths = {len(row) for row in self.layout}
+        if len(widths) != 1:
+            raise ValueError(f"maze rows have different lengths: {sorted(widths)}")
+        bad = set("".join(self.layout)) - set("#.OG")
+        if bad:
+            raise ValueError(f"unknown maze characters {sorted(bad)}; use '#', '.', 'O', 'G'")
+        if "".join(self.layout).count("G") != 1:
+            raise ValueError("a maze needs exactly one goal cell 'G'")
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.layout)
+
+    @property
+    def n_cols(self) -> int:
+        return len(self.layout[0])
+
+    def is_wall(self, row: int, col: int) -> bool:
+        return self.layout[row][col] == "#"
+
+    @property
+    def free_cells(self) -> list[tuple[int, int]]:
+        """Free cells (goal included) in reading order."""
+        return [(r, c) for r in range(self.n_rows) for c in range(self.n_cols) if not self.is_wall(r, c)]
+
+    @property
+    def goal_cell(self) -> tuple[int, int]:
+        for r, row in enumerate(self.layout):
+            if "G" in row:
+                return r, row.index("G")
+        raise AssertionError("unreachable: validated in __post_init__")
+
+    def cell_xy(self, row: int, col: int) -> np.ndarray:
+        """Centre of a cell in metres."""
+        return np.array([col * self.scale, (self.n_rows - 1 - row) * self.scale], np.float32)
+
+    def xy_cell(self, xy: np.ndarray) -> tuple[int, int]:
+        """The cell containing a point (nearest centre)."""
+        col = int(np.round(xy[0] / self.scale))
+        row = int(self.n_rows - 1 - np.round(xy[1] / self.scale))
+        return row, col
+
+    @property
+    def goal_xy(self) -> np.ndarray:
+        return self.cell_xy(*self.goal_cell)
+
+    def path_lengths(self) -> dict[tuple[int, int], int]:
+        """Breadth-first distance in cells from the goal to every reachable free cell."""
+        dist = {self.goal_cell: 0}
+        queue = collections.deque([self.goal_cell])
+        while queue:
+            r, c = queue.popleft()
+            for nr, nc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+                inside = 0 <= nr < self.n_rows and 0 <= nc < self.n_cols
+                if inside and not self.is_wall(nr, nc) and (nr, nc) not in dist:
+                    dist[(nr, nc)] = dist[(r, c)] + 1
+                    queue.append((nr, nc))
+        return dist
+
+    @property
+    def farthest_cell(self) -> tuple[int, int]:
+        """The free cell farthest from the goal by path length; first in reading order on ties."""
+        dist = self.path_lengths()
+        best = max(dist.values())
+        return next(cell for cell in self.free_cells if dist.get(cell) == best)
+
+    def wall_boxes(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Walls merged into few axis-aligned boxes, as (centre_xy, half_size_xy).
+
+        Fewer boxes means fewer collision pairs per step. Greedy cover: from each
+        uncovered wall cell in reading order, extend right, then down while the
+        whole row segment is uncovered wall.
+        """
+        covered = np.zeros((self.n_rows, self.n_cols), bool)
+        boxes = []
+        for r in range(self.n_rows):
+            for c in range(self.n_cols):
+                if covered[r, c] or not self.is_wall(r, c):
+                    continue
+                c_end = c
+                while c_end + 1 < self.n_cols and self.is_wall(r, c_end + 1) and not covered[r, c_end + 1]:
+                    c_end += 1
+                r_end = r
+                while r_end + 1 < self.n_rows and all(
+                    self.is_wall(r_end + 1, cc) and not covered[r_end + 1, cc] for cc in range(c, c_end + 1)
+                ):
+                    r_end += 1
+                covered[r : r_end + 1, c : c_end + 1] = True
+                top_left, bottom_right = self.cell_xy(r, c), self.cell_xy(r_end, c_end)
+                centre = (top_left + bottom_right) / 2
+                half = (np.abs(bottom_right - top_left) + self.scale) / 2
+                boxes.append((centre, half))
+        return boxes
+
+    def free_cell_centres(self) -> jax.Array:
+        """``[n_free, 2]`` centres of the free cells, reading order."""
+        return jnp.asarray(np.stack([self.cell_xy(*cell) for cell in self.free_cells]))
+
+    def sample_free_xy(self, key: jax.Array, noise: float) -> jax.Array:
+        """A uniformly chosen free cell's centre plus U(-noise, noise) per coordinate."""
+        key_cell, key_noise = jax.random.split(key)
+        centres = self.free_cell_centres()
+        index = jax.random.randint(key_cell, (), 0, centres.shape[0])
+        return centres[index] + jax.random.uniform(key_noise, (2,), minval=-noise, maxval=noise)
+
+    def in_free_cell(self, xy: jax.Array) -> jax.Array:
+        """True where a point lies inside a free cell (traceable)."""
+        col = jnp.round(xy[..., 0] / self.scale).astype(jnp.int32)
+        row = (self.n_rows - 1 - jnp.round(xy[..., 1] / self.scale)).astype(jnp.int32)
+        free = jnp.asarray(np.array([[ch != "#" for ch in line] for line in self.layout]))
+        inside = (row >= 0) & (row < self.n_rows) & (col >= 0) & (col < self.n_cols)
+        return inside & free[jnp.clip(row, 0, self.n_rows - 1), jnp.clip(col, 0, self.n_cols - 1)]
