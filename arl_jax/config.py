@@ -38,6 +38,9 @@ class SACConfig:
     """Target smoothing coefficient (the target is updated every gradient step)."""
     alpha: float = 0.4
     """Entropy temperature (fixed, as in the paper's Table I)."""
+    entropy_backup: bool = True
+    """Put the entropy bonus in the critic's target. With a terminal on success and alpha 0.4 it
+    makes never reaching the goal worth ~alpha*H/(1-gamma) >> 1, so the forward policy turns it off."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,7 +111,7 @@ class Config:
     """Env steps between evaluations (and metric rows)."""
     eval_episodes: int = 100
     """Episodes from uniform valid initial states per evaluation and seed."""
-    forward: SACConfig = SACConfig(learning_rate=1e-4)
+    forward: SACConfig = SACConfig(learning_rate=1e-4, entropy_backup=False)
     """Forward policy (sparse task reward)."""
     reset: SACConfig = SACConfig(learning_rate=3e-5)
     """Reset policy (RND novelty reward)."""

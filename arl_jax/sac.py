@@ -76,7 +76,9 @@ class SAC:
         mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
         next_action, next_logp = sample_tanh_gaussian(mean, log_std, key_next)
         next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
-        target = batch.reward + cfg.discount * (1.0 - batch.terminal) * (next_q - cfg.alpha * next_logp)
+        if cfg.entropy_backup:
+            next_q = next_q - cfg.alpha * next_logp
+        target = batch.reward + cfg.discount * (1.0 - batch.terminal) * next_q
         target = jax.lax.stop_gradient(target)
 
         def critic_loss_fn(params):

@@ -1,0 +1,52 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from arl_jax import train
+
+
+def test_cli_runs_the_tiny_config_and_writes_the_run_directory(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert train.main(["--config", "tiny", "--out", str(out), "--no-progress", "--seeds", "2"]) == 0
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["config"]["seeds"] == 2 and meta["config"]["env"] == "maze2d_1way"
+    assert meta["derived"]["forward_steps"] == 50 and "jax" in meta["versions"]
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    steps = sorted({r["step"] for r in rows})
+    assert steps == [0, 200, 400]
+    assert len(rows) == 2 * len(steps)
+    last = [r for r in rows if r["step"] == 400]
+    for key in [
+        "eval/success_rate",
+        "eval/avg_steps",
+        "curriculum/manual_resets",
+        "forward/critic_loss",
+        "disc/loss",
+        "rnd/loss",
+        "curriculum/forward_fraction",
+        "curriculum/reset_fraction",
+    ]:
+        assert all(key in r for r in last), key
+    for r in last:
+        assert 0.0 <= r["eval/success_rate"] <= 1.0
+        assert r["curriculum/forward_fraction"] + r["curriculum/reset_fraction"] == pytest.approx(1.0)
+    assert "run directory" in capsys.readouterr().out
+    # A second run into the same directory is refused rather than mixed in.
+    assert train.main(["--config", "tiny", "--out", str(out), "--no-progress"]) == 2
+
+
+def test_cli_rejects_unknown_keys_and_envs(tmp_path, capsys):
+    assert train.main(["--config", "tiny", "--set", "curriculum.lamda1=0.2", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "curriculum.lamda1" in err and "curriculum.lambda1" in err
+    assert train.main(["--config", "tiny", "--set", "buffer.capacity=10", "--out", str(tmp_path)]) == 2
+    assert "one trial fits" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train.main(["--env", "maze9"])
+
+
+def test_cli_help_lists_settable_keys():
+    out = subprocess.run([sys.executable, "-m", "arl_jax.train", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "curriculum.lambda1" in out.stdout

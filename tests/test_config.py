@@ -1,0 +1,55 @@
+import pytest
+
+from arl_jax import config as config_lib
+
+
+def test_defaults_are_the_papers_table():
+    cfg = config_lib.Config()
+    assert cfg.forward.hidden_sizes == (512, 512) and cfg.disc.hidden_sizes == (512, 512)
+    assert cfg.batch_size == 256 and cfg.buffer.capacity == 5_000_000
+    assert cfg.forward.discount == 0.99 and cfg.forward.tau == 0.005 and cfg.forward.alpha == 0.4
+    assert cfg.reset.learning_rate == 3e-5 and cfg.forward.learning_rate == 1e-4
+    assert cfg.disc.learning_rate == 1e-4 and cfg.rnd.learning_rate == 1e-4
+    assert (cfg.curriculum.lambda1, cfg.curriculum.lambda2) == (0.3, 0.7)
+
+
+def test_file_then_overrides():
+    cfg = config_lib.load("tiny", ["curriculum.lambda1=0.1", "forward.hidden_sizes=8,8", "seeds=3"])
+    assert cfg.curriculum.lambda1 == 0.1 and cfg.forward.hidden_sizes == (8, 8) and cfg.seeds == 3
+    assert cfg.batch_size == 16  # from configs/tiny.toml
+    assert config_lib.from_dict(config_lib.to_dict(cfg)) == cfg
+
+
+def test_unknown_key_names_the_valid_ones():
+    with pytest.raises(config_lib.ConfigError, match="curriculum.lambda1") as e:
+        config_lib.load(None, ["curriculum.lambda3=0.2"])
+    assert "curriculum.lambda3" in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("curriculum.lambda1=0.9", "lambda1"),  # above lambda2
+        ("curriculum.lambda2=1.5", "lambda2"),
+        ("seeds=0", "seeds"),
+        ("batch_size=abc", "batch_size"),
+        ("chunk_steps=3000", "chunk_steps"),
+        ("forward.learning_rate=-1", "learning_rate"),
+        ("forward=3", "section"),
+    ],
+)
+def test_impossible_values_are_rejected(override, message):
+    with pytest.raises(config_lib.ConfigError, match=message):
+        config_lib.load(None, [override])
+
+
+def test_missing_config_file_lists_available():
+    with pytest.raises(config_lib.ConfigError, match="tiny"):
+        config_lib.load("no_such_config")
+
+
+def test_phase_lengths_default_to_the_horizon():
+    d = config_lib.derived(config_lib.Config(steps=10_000), max_episode_steps=500)
+    assert (d.reset_steps, d.forward_steps, d.buffer_capacity) == (500, 500, 10_000)
+    with pytest.raises(config_lib.ConfigError, match="one trial fits"):
+        config_lib.derived(config_lib.Config(steps=100), max_episode_steps=500)

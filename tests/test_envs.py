@@ -1,0 +1,165 @@
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import envs
+from envs.maze import LAYOUTS, Maze
+
+MAZES = ["maze2d_1way", "maze2d_2way", "maze2d_4way"]
+
+
+def test_unknown_env_lists_valid_names():
+    with pytest.raises(ValueError, match="maze2d_1way"):
+        envs.make("maze3d")
+
+
+@pytest.mark.parametrize("name", MAZES)
+def test_contract_shapes_and_no_nan(name):
+    env = envs.make(name)
+    assert (env.observation_size, env.action_size, env.max_episode_steps) == (4, 2, 500)
+    keys = jax.random.split(jax.random.PRNGKey(0), 16)
+    state = jax.jit(jax.vmap(env.reset))(keys)
+    assert state.obs.shape == (16, 4)
+
+    @jax.jit
+    def rollout(state, key):
+        def body(s, k):
+            s = jax.vmap(env.step)(s, jax.random.uniform(k, (16, 2), minval=-1, maxval=1))
+            return s, s.obs
+
+        return jax.lax.scan(body, state, jax.random.split(key, 300))
+
+    state, obs = rollout(state, jax.random.PRNGKey(1))
+    assert obs.shape == (300, 16, 4)
+    assert np.isfinite(np.asarray(obs)).all()
+    assert np.abs(np.asarray(obs[..., 2:])).max() <= 5.0 + 1e-6
+    assert bool(jnp.all(jax.vmap(env.is_finite)(state)))
+
+
+@pytest.mark.parametrize("name", MAZES)
+def test_ball_never_enters_a_wall_under_full_action(name):
+    env = envs.make(name)
+    n = 32
+    state = jax.vmap(env.sample_valid_state)(jax.random.split(jax.random.PRNGKey(2), n))
+    # Bang-bang actions held for 50 steps each: the ball slams into walls at top speed.
+    directions = jnp.array(
+        [[1, 0], [0, 1], [-1, 0], [0, -1], [1, 1], [-1, -1], [1, -1], [-1, 1]], jnp.float32
+    )
+
+    @jax.jit
+    def rollout(state, key):
+        def body(s, k):
+            a = directions[jax.random.randint(k, (n,), 0, 8)]
+            s = jax.lax.fori_loop(0, 50, lambda _, s: jax.vmap(env.step)(s, a), s)
+            return s, s.obs[:, :2]
+
+        return jax.lax.scan(body, state, jax.random.split(key, 20))[1]
+
+    xy = rollout(state, jax.random.PRNGKey(3)).reshape(-1, 2)
+    assert bool(jnp.all(env.maze.in_free_cell(xy)))
+    # Soft contacts let a ball hitting a wall at 5 m/s press in about 0.05 m for a
+    # step (0.05 m is one step at top speed); it never gets further.
+    assert wall_distance(env.maze, np.asarray(xy)).min() >= 0.1 - 0.06
+
+
+def wall_distance(maze, xy):
+    """Distance from each point to the nearest wall box."""
+    gaps = [np.linalg.norm(np.maximum(np.abs(xy - c) - h, 0.0), axis=-1) for c, h in maze.wall_boxes()]
+    return np.min(gaps, axis=0)
+
+
+def test_wall_stops_the_ball():
+    env = envs.make("maze2d_1way")
+    state = env.xy_state(jnp.array([5.0, 1.0]))  # bottom-right free cell; wall at x >= 5.5
+    step = jax.jit(env.step)
+    for _ in range(300):
+        state = step(state, jnp.array([1.0, 0.0]))
+    x = float(state.obs[0])
+    assert 5.3 < x <= 5.5 - 0.1 + 0.02
+
+
+@pytest.mark.parametrize("name", MAZES)
+def test_goal_region_gives_success_and_reward(name):
+    env = envs.make(name)
+    goal = env.xy_state(env.goal_xy)
+    near = env.xy_state(env.goal_xy + jnp.array([0.45, 0.0]))
+    initial = env.sample_initial_state(jax.random.PRNGKey(0))
+    assert bool(env.success(goal)) and bool(env.success(near))
+    assert float(env.reward(goal)) == 1.0
+    assert not bool(env.success(initial))
+    assert float(env.reward(initial)) == 0.0
+
+
+@pytest.mark.parametrize("name", MAZES)
+def test_uniform_valid_states_cover_free_cells(name):
+    env = envs.make(name)
+    states = jax.vmap(env.sample_valid_state)(jax.random.split(jax.random.PRNGKey(4), 3000))
+    xy = np.asarray(states.obs[:, :2])
+    assert np.all(np.asarray(states.obs[:, 2:]) == 0)
+    cells = {env.maze.xy_cell(p) for p in xy}
+    assert cells == set(env.maze.free_cells)
+    offsets = xy - np.round(xy)
+    assert np.abs(offsets).max() <= 0.1 + 1e-6
+    counts = np.array([sum(env.maze.xy_cell(p) == c for p in xy[:1000]) for c in env.maze.free_cells])
+    expected = 1000 / len(env.maze.free_cells)
+    assert counts.min() > 0.4 * expected and counts.max() < 1.8 * expected
+
+
+def test_initial_state_is_the_farthest_cell():
+    maze = Maze(LAYOUTS["1way"])
+    assert maze.goal_cell == (1, 1)
+    assert maze.farthest_cell == (5, 5)
+    assert maze.path_lengths()[(5, 5)] == 16
+    assert Maze(LAYOUTS["4way"]).farthest_cell == (1, 1)  # four corners tie: first in reading order
+    env = envs.make("maze2d_1way")
+    states = jax.vmap(env.sample_initial_state)(jax.random.split(jax.random.PRNGKey(5), 100))
+    xy = np.asarray(states.obs[:, :2])
+    assert np.abs(xy - env.maze.cell_xy(5, 5)).max() <= 0.1 + 1e-6
+    assert xy.std(axis=0).min() > 0.02  # noise is applied
+
+
+def test_walls_are_merged_and_cover_exactly_the_wall_cells():
+    for layout in LAYOUTS.values():
+        maze = Maze(layout)
+        covered = set()
+        for centre, half in maze.wall_boxes():
+            lo, hi = centre - half + 0.5, centre + half - 0.5
+            for x in range(int(round(lo[0])), int(round(hi[0])) + 1):
+                for y in range(int(round(lo[1])), int(round(hi[1])) + 1):
+                    cell = maze.xy_cell(np.array([x, y]))
+                    assert cell not in covered
+                    covered.add(cell)
+        walls = {(r, c) for r in range(maze.n_rows) for c in range(maze.n_cols) if maze.is_wall(r, c)}
+        assert covered == walls
+        assert len(maze.wall_boxes()) < len(walls) / 2
+
+
+def test_mjx_matches_c_mujoco_with_contacts():
+    env = envs.make("maze2d_1way")
+    model = mujoco.MjModel.from_xml_string(env.xml)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(0)
+    actions = np.clip(rng.normal(0.5, 0.7, (300, 2)), -1, 1).astype(np.float32)
+    start = np.array([5.0, 1.0], np.float32)
+    data.qpos[:] = start
+    state = env.xy_state(jnp.asarray(start))
+    step = jax.jit(env.step)
+    contacts, worst = 0, 0.0
+    for a in actions:
+        data.ctrl[:] = a
+        mujoco.mj_step(model, data)
+        data.qvel[:] = np.clip(data.qvel, -5, 5)
+        contacts += data.ncon
+        state = step(state, jnp.asarray(a))
+        worst = max(worst, np.abs(np.asarray(state.data.qpos) - data.qpos).max())
+    assert contacts > 50  # the trajectory really touches walls
+    assert worst < 2e-3
+
+
+def test_bad_layouts_are_rejected():
+    with pytest.raises(ValueError, match="goal"):
+        Maze(("###", "#.#", "###"))
+    with pytest.raises(ValueError, match="lengths"):
+        Maze(("###", "#G", "###"))

@@ -1,0 +1,165 @@
+"""The step of Algorithm 1 on hand-built situations, retracing, and seed independence."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from arl_jax import buffer as buffer_lib
+from arl_jax import config as config_lib
+from arl_jax.curriculum import Ours, Signals
+from arl_jax.trainer import FORWARD, RESET, Trainer
+
+T_RESET, T_FORWARD = 5, 7
+
+
+def with_constant_disc(state, logit):
+    """Make C(s, a) = sigmoid(logit) everywhere: zero the last layer, set its bias."""
+    params = jax.tree.map(lambda x: x, state.disc.params)
+    inner = params["params"]["MLP_0"]
+    last = sorted(inner, key=lambda name: int(name.split("_")[1]))[-1]
+    inner[last] = {
+        "kernel": jnp.zeros_like(inner[last]["kernel"]),
+        "bias": jnp.full_like(inner[last]["bias"], logit),
+    }
+    return state.replace(disc=state.disc.replace(params=params))
+
+
+@pytest.fixture(scope="module")
+def phase_trainer():
+    # A long warm-up: random actions and no updates, so the discriminator stays as set.
+    cfg = config_lib.load(
+        "tiny",
+        [
+            f"curriculum.reset_steps={T_RESET}",
+            f"curriculum.forward_steps={T_FORWARD}",
+            "warmup_steps=10000",
+            "seeds=1",
+        ],
+    )
+    trainer = Trainer(cfg)
+    return trainer, jax.jit(trainer.step), trainer.init(jax.random.PRNGKey(0))
+
+
+def run_steps(step, state, n):
+    history = []
+    for _ in range(n):
+        state, metrics = step(state)
+        history.append(jax.device_get(metrics))
+    return state, {k: np.array([h[k] for h in history]) for k in history[0]}
+
+
+def test_rule_ours_on_hand_built_signals():
+    rule = Ours("ours", "")
+
+    def sig(c, steps):
+        return Signals(jnp.float32(c), jnp.float32(0.3), jnp.float32(0.7), jnp.int32(steps), T_RESET)
+
+    assert (
+        bool(rule.hand_over(sig(0.3, 0)))
+        and bool(rule.hand_over(sig(0.5, 0)))
+        and bool(rule.hand_over(sig(0.7, 0)))
+    )
+    assert not bool(rule.hand_over(sig(0.29, 0))) and not bool(rule.hand_over(sig(0.71, 3)))
+    assert bool(rule.hand_over(sig(0.99, T_RESET)))  # the reset phase is at most T_reset steps
+    assert bool(rule.manual_reset_after_trial(jnp.bool_(False)))
+    assert not bool(rule.manual_reset_after_trial(jnp.bool_(True)))
+
+
+def test_out_of_band_resets_for_t_reset_then_fails_into_a_manual_reset(phase_trainer):
+    trainer, step, state = phase_trainer
+    state = with_constant_disc(state, -30.0)  # C = 0 < lambda1: never a reason to stop resetting
+    state, m = run_steps(step, state, 24)
+    expected = [0] * T_RESET + [1] * T_FORWARD + [0] * T_RESET + [1] * T_FORWARD
+    np.testing.assert_array_equal(m["curriculum/forward_fraction"], expected)
+    np.testing.assert_array_equal(m["curriculum/trial_success"][[11, 23]], [0, 0])
+    np.testing.assert_array_equal(m["curriculum/trial_length"][[11, 23]], [T_FORWARD, T_FORWARD])
+    assert int(state.counters.manual_resets) == 2 and int(state.counters.trials) == 2
+    assert int(state.counters.reset_steps) == 2 * T_RESET
+    fb = state.forward_buffer
+    np.testing.assert_array_equal(fb.label[: 2 * T_FORWARD], 0)
+    np.testing.assert_array_equal(fb.trial[: 2 * T_FORWARD], [0] * T_FORWARD + [1] * T_FORWARD)
+    assert int(fb.size) == 2 * T_FORWARD and int(state.reset_buffer.size) == 2 * T_RESET
+    # The manual reset put the ball back in the task's initial cell, at rest.
+    xy = np.asarray(state.env.obs[:2])
+    assert np.abs(xy - np.asarray(trainer.env.initial_xy)).max() <= 0.1 + 1e-6
+    assert int(state.curriculum.phase) == RESET and int(state.curriculum.phase_steps) == 0
+
+
+def test_in_band_hands_over_at_once(phase_trainer):
+    trainer, step, state = phase_trainer
+    state = with_constant_disc(state, 0.0)  # C = 0.5, inside [0.3, 0.7]
+    state, m = run_steps(step, state, 3 * T_FORWARD + 2)
+    assert m["curriculum/forward_fraction"].min() == 1.0
+    assert int(state.counters.manual_resets) == 3 and int(state.counters.trials) == 3
+    np.testing.assert_array_equal(m["curriculum/reset_length"][[0, T_FORWARD, 2 * T_FORWARD]], 0)
+    assert int(state.curriculum.phase) == FORWARD and int(state.curriculum.phase_steps) == 2
+
+
+def test_success_ends_the_trial_without_a_manual_reset(phase_trainer):
+    trainer, step, state = phase_trainer
+    state = with_constant_disc(state, 0.0)
+    state = state.replace(env=trainer.env.xy_state(trainer.env.goal_xy))
+    state, m = run_steps(step, state, 1)
+    assert m["curriculum/trial_success"][0] == 1.0 and m["curriculum/trial_length"][0] == 1
+    assert int(state.counters.manual_resets) == 0 and int(state.counters.successes) == 1
+    assert float(state.forward_buffer.label[0]) == 1.0 and float(state.forward_buffer.terminal[0]) == 1.0
+    # The next reset phase starts where the forward phase ended: at the goal.
+    assert int(state.curriculum.phase) == RESET
+    assert float(jnp.linalg.norm(state.env.obs[:2] - trainer.env.goal_xy)) < 0.5
+
+
+def test_unfinished_trial_stays_unlabelled(phase_trainer):
+    trainer, step, state = phase_trainer
+    state = with_constant_disc(state, 0.0)
+    state, _ = run_steps(step, state, T_FORWARD - 2)
+    np.testing.assert_array_equal(state.forward_buffer.label[: T_FORWARD - 2], buffer_lib.UNLABELLED)
+
+
+@pytest.fixture(scope="module")
+def tiny_cfg():
+    return config_lib.load("tiny")
+
+
+def test_chunk_compiles_once(tiny_cfg):
+    trainer = Trainer(tiny_cfg)
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def chunk(state):
+        return jax.vmap(trainer.chunk)(state)
+
+    state = jax.jit(jax.vmap(trainer.init))(trainer.seed_keys())
+    for _ in range(3):
+        state, metrics = chunk(state)
+    assert chunk._cache_size() == 1
+    assert int(state.counters.env_steps[0]) == 3 * tiny_cfg.chunk_steps
+    assert np.isfinite(np.asarray(metrics["forward/critic_loss"])).any(axis=1).all()  # updates ran
+
+
+def test_a_seed_alone_equals_the_same_seed_in_a_batch_of_ten(tiny_cfg):
+    many = Trainer(config_lib.load("tiny", ["seeds=10"]))
+    one = Trainer(config_lib.load("tiny", ["seeds=1"]))
+    np.testing.assert_array_equal(one.seed_keys()[0], many.seed_keys()[0])
+    index = 3
+    init = jax.jit(jax.vmap(many.init))
+    chunk = jax.jit(jax.vmap(many.chunk))
+    batch_state, _ = chunk(init(many.seed_keys()))
+    alone_state, _ = chunk(init(many.seed_keys()[index : index + 1]))
+    batch_leaves = jax.tree.leaves(batch_state)
+    alone_leaves = jax.tree.leaves(alone_state)
+    for b, a in zip(batch_leaves, alone_leaves, strict=True):
+        np.testing.assert_allclose(np.asarray(b[index]), np.asarray(a[0]), rtol=1e-4, atol=1e-5)
+    # And seeds differ from each other.
+    assert not np.allclose(batch_state.env.obs[0], batch_state.env.obs[1])
+
+
+def test_buffers_that_cannot_fit_fail_with_a_clear_message():
+    from arl_jax.runner import check_memory
+
+    cfg = config_lib.load(None, ["seeds=1000", "steps=5000000000", "chunk_steps=1000"])
+    trainer = Trainer(cfg)
+    assert trainer.derived.buffer_capacity == 5_000_000
+    with pytest.raises(config_lib.ConfigError, match=r"GiB.*buffer\.capacity="):
+        check_memory(trainer, jax.devices()[0])
