@@ -69,14 +69,33 @@ class DiscriminatorConfig:
 class CurriculumConfig:
     """When the reset phase hands over to the forward phase."""
 
-    lambda1: float = 0.3
-    """Lowest success probability C(s, a) at which a reset phase may end."""
-    lambda2: float = 0.7
-    """Highest success probability C(s, a) at which a reset phase may end."""
+    lambda1: float | None = 0.3
+    """Lowest success probability C(s, a) at which a reset phase may end; none (with lambda2 none):
+    no discriminator check, the reset phase always runs T_reset steps (random initial states)."""
+    lambda2: float | None = 0.7
+    """Highest success probability C(s, a) at which a reset phase may end; none: see lambda1."""
+    sweep_lambda1: tuple[float | None, ...] = ()
+    """Several lambda1 values trained side by side (paired with sweep_lambda2); seeds per value."""
+    sweep_lambda2: tuple[float | None, ...] = ()
+    """Several lambda2 values, paired with sweep_lambda1 (same length, or one of them empty)."""
+    score_with_forward_action: bool = False
+    """Score C(s, a) with a ~ pi_f(.|s) instead of the reset policy's action (the paper's choice)."""
     reset_steps: int | None = None
     """T_reset, the longest reset phase; unset means the env's episode horizon."""
     forward_steps: int | None = None
     """T_forward, the longest forward phase (a trial); unset means the env's episode horizon."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LNTConfig:
+    """Leave No Trace's early abort and reset attempts."""
+
+    safety: float = 0.3
+    """Abort when Q_reset(s, a) < q_min = -(1 - safety) * sum_{t < T_reset} discount^t."""
+    q_min: float | None = None
+    """An explicit abort threshold instead of the one computed from safety."""
+    attempts: int = 1
+    """Reset attempts of T_reset steps each before a manual reset."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,6 +142,8 @@ class Config:
     """Phase switching."""
     buffer: BufferConfig = BufferConfig()
     """Replay buffers."""
+    lnt: LNTConfig = LNTConfig()
+    """Settings of the lnt method."""
 
 
 def _field_types(cls) -> dict[str, Any]:
@@ -280,9 +301,10 @@ def validate(cfg: Config) -> None:
     )
     need(cfg.eval_episodes >= 1, f"eval_episodes must be >= 1, got {cfg.eval_episodes}")
     c = cfg.curriculum
-    need(0.0 <= c.lambda1 <= 1.0, f"curriculum.lambda1 must lie in [0, 1], got {c.lambda1}")
-    need(0.0 <= c.lambda2 <= 1.0, f"curriculum.lambda2 must lie in [0, 1], got {c.lambda2}")
-    need(c.lambda1 <= c.lambda2, f"curriculum.lambda1 ({c.lambda1}) must be <= lambda2 ({c.lambda2})")
+    for lambda1, lambda2 in lambda_groups(c):
+        check_lambdas(lambda1, lambda2)
+    need(0.0 <= cfg.lnt.safety <= 1.0, f"lnt.safety must lie in [0, 1], got {cfg.lnt.safety}")
+    need(cfg.lnt.attempts >= 1, f"lnt.attempts must be >= 1, got {cfg.lnt.attempts}")
     for name in ("reset_steps", "forward_steps"):
         value = getattr(c, name)
         need(value is None or value >= 1, f"curriculum.{name} must be >= 1 or unset, got {value}")
@@ -296,6 +318,41 @@ def validate(cfg: Config) -> None:
     for section in ("forward", "reset", "rnd", "disc"):
         sizes = getattr(cfg, section).hidden_sizes
         need(len(sizes) >= 1 and all(w >= 1 for w in sizes), f"{section}.hidden_sizes must be positive")
+
+
+def lambda_groups(c: CurriculumConfig) -> list[tuple[float | None, float | None]]:
+    """The (lambda1, lambda2) ranges trained side by side: one without a sweep."""
+    n1, n2 = len(c.sweep_lambda1), len(c.sweep_lambda2)
+    if n1 and n2 and n1 != n2:
+        raise ConfigError(
+            f"--sweep curriculum.lambda1 has {n1} values and curriculum.lambda2 {n2}; "
+            "paired sweeps need equal counts"
+        )
+    n = max(n1, n2, 1)
+    lambda1 = c.sweep_lambda1 or (c.lambda1,) * n
+    lambda2 = c.sweep_lambda2 or (c.lambda2,) * n
+    return list(zip(lambda1, lambda2, strict=True))
+
+
+def range_name(lambda1: float | None, lambda2: float | None) -> str:
+    """'0.3/0.7', or 'none' for the range without a discriminator check."""
+    if lambda1 is None or lambda1 != lambda1:  # None or NaN
+        return "none"
+    return f"{lambda1:g}/{lambda2:g}"
+
+
+def check_lambdas(lambda1: float | None, lambda2: float | None) -> None:
+    """A success-probability range: 0 <= lambda1 <= lambda2 <= 1, or both none."""
+    if (lambda1 is None) != (lambda2 is None):
+        raise ConfigError("curriculum.lambda1 and lambda2 must both be none (no check) or both be set")
+    if lambda1 is None:
+        return
+    if not 0.0 <= lambda1 <= 1.0:
+        raise ConfigError(f"curriculum.lambda1 must lie in [0, 1], got {lambda1}")
+    if not 0.0 <= lambda2 <= 1.0:
+        raise ConfigError(f"curriculum.lambda2 must lie in [0, 1], got {lambda2}")
+    if lambda1 > lambda2:
+        raise ConfigError(f"curriculum.lambda1 ({lambda1}) must be <= lambda2 ({lambda2})")
 
 
 @dataclasses.dataclass(frozen=True)

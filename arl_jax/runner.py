@@ -19,7 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from arl_jax import __version__
-from arl_jax.config import Config, ConfigError, to_dict
+from arl_jax.config import Config, ConfigError, range_name, to_dict
 from arl_jax.trainer import Trainer
 
 EVAL_KEY_TAG = 0x5EED  # separates evaluation keys from training keys
@@ -57,11 +57,10 @@ def check_memory(trainer: Trainer, device: jax.Device) -> None:
     need = trainer.buffer_bytes()
     have = available_memory(device)
     if have is not None and need > 0.8 * have:
-        cfg = trainer.cfg
-        per_slot = need / (2 * cfg.seeds * trainer.derived.buffer_capacity)
-        fits = int(0.8 * have / (2 * cfg.seeds * per_slot))
+        per_slot = need / (2 * trainer.n_seeds * trainer.derived.buffer_capacity)
+        fits = int(0.8 * have / (2 * trainer.n_seeds * per_slot))
         raise ConfigError(
-            f"replay buffers need {need / 2**30:.1f} GiB ({cfg.seeds} seeds x 2 buffers x "
+            f"replay buffers need {need / 2**30:.1f} GiB ({trainer.n_seeds} seeds x 2 buffers x "
             f"{trainer.derived.buffer_capacity:,} transitions) but {device.platform} has "
             f"{have / 2**30:.1f} GiB free; use fewer seeds or --set buffer.capacity={fits:,}".replace(",", "")
         )
@@ -105,6 +104,29 @@ def _clean(value):
     return None if math.isnan(value) else value
 
 
+class TensorBoard:
+    """Scalar means over the seeds of each range, as TensorBoard event files in the run directory."""
+
+    def __init__(self, run_dir: Path, range_names: list[str]):
+        from tensorboardX import SummaryWriter
+
+        self.writer = SummaryWriter(str(run_dir))
+        self.range_names = range_names
+
+    def write(self, rows: list[dict], step: int) -> None:
+        for name in self.range_names:
+            group = [r for r in rows if r["range"] == name]
+            prefix = f"{name}/" if len(self.range_names) > 1 else ""
+            for key in group[0]:
+                values = [r[key] for r in group if isinstance(r.get(key), (int, float))]
+                if values and key not in ("step", "seed", "group"):
+                    self.writer.add_scalar(prefix + key, float(np.mean(values)), step)
+        self.writer.flush()
+
+    def close(self) -> None:
+        self.writer.close()
+
+
 def train(cfg: Config, out_dir: str | Path, progress: bool = True) -> Path:
     """Train ``cfg`` and write the run directory; returns its path."""
     trainer = Trainer(cfg)
@@ -118,68 +140,87 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True) -> Path:
     metrics_path = run_dir / "metrics.jsonl"
     if metrics_path.exists() and metrics_path.stat().st_size:
         raise ConfigError(f"{run_dir} already holds a run (metrics.jsonl); choose another --out")
+    range_names = [range_name(*g) for g in trainer.groups]
+    probe, grid = trainer.env.probe_states()
     meta = {
         "config": to_dict(cfg),
         "derived": vars(trainer.derived),
+        "ranges": range_names,
         "env": trainer.env.describe(),
         "versions": versions(),
         "device": str(device),
         "command": " ".join(sys.argv),
     }
     (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
+    grid_dir = run_dir / "curriculum_grid"
+    grid_dir.mkdir(exist_ok=True)
+    np.savez(grid_dir / "grid.npz", **grid)
 
-    seed_keys = trainer.seed_keys()
+    n = trainer.n_seeds
     eval_base = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), EVAL_KEY_TAG)
-    seed_index = jnp.arange(cfg.seeds)
+    seed_index = jnp.asarray(np.tile(np.arange(cfg.seeds), len(trainer.groups)))
 
-    init = jax.jit(jax.vmap(trainer.init))
-    run_chunk = jax.jit(
-        lambda s: (lambda out: (out[0], reduce_chunk(out[1])))(jax.vmap(trainer.chunk)(s)), donate_argnums=0
-    )
+    def run(state):
+        state, metrics = jax.vmap(trainer.chunk)(state)
+        return state, reduce_chunk(metrics)
+
+    run_chunk = jax.jit(run, donate_argnums=0)
     evaluate = jax.jit(jax.vmap(trainer.evaluate))
+    score_grid = jax.jit(jax.vmap(trainer.curriculum_grid, (0, None, 0)))
 
     log = MetricLog(metrics_path)
-    state = init(seed_keys)
+    board = TensorBoard(run_dir, range_names)
+    state = trainer.init_all()
     n_chunks = cfg.steps // cfg.chunk_steps
     bar = tqdm(
         total=cfg.steps,
         unit="step",
         disable=not progress,
         dynamic_ncols=True,
-        desc=f"{cfg.method} {cfg.env} x{cfg.seeds}",
+        desc=f"{cfg.method} {cfg.env} x{n}",
     )
     start = time.time()
     last_time, last_step = start, 0
 
     def log_step(step: int) -> None:
         nonlocal last_time, last_step
-        keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.fold_in(eval_base, step), i))(seed_index)
+        step_key = jax.random.fold_in(eval_base, step)
+        keys = jax.vmap(lambda i: jax.random.fold_in(step_key, i))(seed_index)
         result = jax.device_get(evaluate(state, keys))
+        probs = np.asarray(score_grid(state, probe, keys))
+        np.save(grid_dir / f"step_{step:010d}.npy", probs.astype(np.float16))
         counters = jax.device_get(state.counters)
         lambdas = jax.device_get((state.curriculum.lambda1, state.curriculum.lambda2))
         train_means = log.means()
         now = time.time()
-        sps = (step - last_step) * cfg.seeds / max(now - last_time, 1e-9)
+        sps = (step - last_step) * n / max(now - last_time, 1e-9)
         last_time, last_step = now, step
+        env_steps = np.maximum(counters.env_steps, 1)
         rows = []
-        for i in range(cfg.seeds):
+        for i in range(n):
             row = {
                 "step": step,
-                "seed": i,
+                "seed": int(seed_index[i]),
+                "group": i // cfg.seeds,
+                "range": range_names[i // cfg.seeds],
+                "method": cfg.method,
                 "time": now - start,
                 "seed_steps_per_second": sps,
-                "curriculum/lambda1": float(lambdas[0][i]),
-                "curriculum/lambda2": float(lambdas[1][i]),
+                "curriculum/lambda1": _clean(lambdas[0][i]),
+                "curriculum/lambda2": _clean(lambdas[1][i]),
                 "curriculum/manual_resets": int(counters.manual_resets[i]),
                 "curriculum/trials": int(counters.trials[i]),
                 "curriculum/successes": int(counters.successes[i]),
                 "curriculum/nonfinite_resets": int(counters.nonfinite_resets[i]),
                 "curriculum/total_reset_steps": int(counters.reset_steps[i]),
+                "curriculum/reset_step_fraction": float(counters.reset_steps[i] / env_steps[i]),
+                "train/continuing_reward": float(counters.task_reward[i] / env_steps[i]),
             }
             row.update({k: _clean(v[i]) for k, v in result.items()})
             row.update({k: _clean(v[i]) for k, v in train_means.items()})
             rows.append(row)
         log.write(rows)
+        board.write(rows, step)
         bar.set_postfix(
             sps=f"{sps:,.0f}",
             SR=f"{np.mean(result['eval/success_rate']):.2f}",
@@ -199,5 +240,7 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True) -> Path:
         bar.close()
         print(f"interrupted; metrics up to the last log step are in {metrics_path}", file=sys.stderr)
         raise
+    finally:
+        board.close()
     bar.close()
     return run_dir

@@ -16,6 +16,25 @@ import envs
 from arl_jax import config as config_lib
 from arl_jax.curriculum import RULES
 
+# Values that live per seed in the TrainState, so one compiled program trains several at once.
+SWEEPABLE = {
+    "curriculum.lambda1": "curriculum.sweep_lambda1",
+    "curriculum.lambda2": "curriculum.sweep_lambda2",
+}
+
+
+def sweep_overrides(sweeps: list[str]) -> list[str]:
+    """``--sweep curriculum.lambda1=0,0.3`` -> ``--set curriculum.sweep_lambda1=0,0.3``."""
+    out = []
+    for item in sweeps:
+        key, sep, values = item.partition("=")
+        if not sep or key.strip() not in SWEEPABLE:
+            raise config_lib.ConfigError(
+                f"--sweep {item!r}: expected KEY=V1,V2,... with KEY one of {', '.join(SWEEPABLE)}"
+            )
+        out.append(f"{SWEEPABLE[key.strip()]}={values}")
+    return out
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
@@ -36,6 +55,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override a config value, e.g. --set curriculum.lambda1=0.2 (repeatable)",
     )
+    p.add_argument(
+        "--sweep",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="train several values side by side in one program, --seeds seeds each; keys: "
+        + ", ".join(SWEEPABLE)
+        + " (repeated flags are paired; 'none' for both: no discriminator check)",
+    )
     p.add_argument("--out", help="run directory (default: runs/<env>-<method>-<time>)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
@@ -55,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         if v is not None
     }
     try:
-        cfg = config_lib.load(args.config, args.set, **flags)
+        cfg = config_lib.load(args.config, args.set + sweep_overrides(args.sweep), **flags)
         out = args.out or Path("runs") / f"{cfg.env}-{cfg.method}-{time.strftime('%Y%m%d-%H%M%S')}"
         from arl_jax.runner import train  # imports jax; after argument errors are reported
 

@@ -14,7 +14,7 @@ from flax import struct
 
 import envs
 from arl_jax import buffer as buffer_lib
-from arl_jax.config import Config, derived
+from arl_jax.config import Config, derived, lambda_groups
 from arl_jax.curriculum import Signals, get_rule
 from arl_jax.discriminator import Discriminator, DiscriminatorState
 from arl_jax.evaluate import evaluate_policy
@@ -30,7 +30,7 @@ class Curriculum:
     phase_steps: jax.Array  # () int32, steps taken in the current phase
     trial: jax.Array  # () int32, id of the current (or next) trial
     trial_start: jax.Array  # () int32, forward-buffer slot of the current trial's first step
-    lambda1: jax.Array  # () float32, per seed so one program can sweep ranges
+    lambda1: jax.Array  # () float32, per seed so one program can sweep ranges; NaN: no check
     lambda2: jax.Array  # () float32
 
 
@@ -42,6 +42,7 @@ class Counters:
     manual_resets: jax.Array  # () int32, MR
     nonfinite_resets: jax.Array  # () int32, resets after NaN/inf physics (not in MR)
     reset_steps: jax.Array  # () int32, steps spent in the reset phase
+    task_reward: jax.Array  # () float32, sparse task reward collected while training
 
 
 @struct.dataclass
@@ -58,6 +59,10 @@ class TrainState:
     curriculum: Curriculum
     counters: Counters
     key: jax.Array  # raw uint32[2] key data
+
+
+def _nan_if_none(value):
+    return float("nan") if value is None else value
 
 
 def _select(pred: jax.Array, new, old):
@@ -83,16 +88,44 @@ class Trainer:
         self.reset_sac = SAC(obs_size, act_size, cfg.reset)
         self.rnd = RND(obs_size, cfg.rnd)
         self.disc = Discriminator(obs_size, act_size, cfg.disc)
+        self.max_reset_steps = self.rule.reset_phase_limit(self.derived.reset_steps, cfg.lnt.attempts)
+        if cfg.lnt.q_min is not None:
+            self.q_min = cfg.lnt.q_min
+        else:
+            horizon_value = sum(cfg.reset.discount**t for t in range(self.derived.reset_steps))
+            self.q_min = -(1.0 - cfg.lnt.safety) * horizon_value
+
+    @property
+    def groups(self) -> list[tuple[float | None, float | None]]:
+        """The success-probability ranges trained side by side (one without a sweep)."""
+        return lambda_groups(self.cfg.curriculum)
+
+    @property
+    def n_seeds(self) -> int:
+        """Seeds in the program: ``cfg.seeds`` for each range."""
+        return self.cfg.seeds * len(self.groups)
 
     def buffer_bytes(self) -> int:
         """Host or device bytes the buffers of all seeds need."""
         per = buffer_lib.nbytes(self.derived.buffer_capacity, self.env.observation_size, self.env.action_size)
-        return 2 * self.cfg.seeds * per
+        return 2 * self.n_seeds * per
 
     def seed_keys(self) -> jax.Array:
-        """``[seeds, 2]``: seed i's key depends on the base seed and i only, not on the seed count."""
+        """``[n_seeds, 2]``: seed i's key depends on the base seed and i only (not on the seed
+        count), and seed i of every range gets the same key, so ranges are compared paired."""
         base = jax.random.PRNGKey(self.cfg.seed)
-        return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(self.cfg.seeds))
+        index = jnp.tile(jnp.arange(self.cfg.seeds), len(self.groups))
+        return jax.vmap(lambda i: jax.random.fold_in(base, i))(index)
+
+    def seed_lambdas(self) -> tuple[jax.Array, jax.Array]:
+        """``[n_seeds]`` lambda1 and lambda2 of each seed in the program (NaN: no check)."""
+        lambda1 = [_nan_if_none(g[0]) for g in self.groups for _ in range(self.cfg.seeds)]
+        lambda2 = [_nan_if_none(g[1]) for g in self.groups for _ in range(self.cfg.seeds)]
+        return jnp.asarray(lambda1, jnp.float32), jnp.asarray(lambda2, jnp.float32)
+
+    def init_all(self) -> TrainState:
+        """Seed-stacked TrainState of the whole program."""
+        return jax.jit(jax.vmap(self.init))(self.seed_keys(), *self.seed_lambdas())
 
     def init(self, key: jax.Array, lambda1=None, lambda2=None) -> TrainState:
         """A fresh TrainState for one seed."""
@@ -114,16 +147,16 @@ class Trainer:
                 phase_steps=zero,
                 trial=zero,
                 trial_start=zero,
-                lambda1=jnp.float32(cfg.curriculum.lambda1 if lambda1 is None else lambda1),
-                lambda2=jnp.float32(cfg.curriculum.lambda2 if lambda2 is None else lambda2),
+                lambda1=jnp.float32(_nan_if_none(cfg.curriculum.lambda1) if lambda1 is None else lambda1),
+                lambda2=jnp.float32(_nan_if_none(cfg.curriculum.lambda2) if lambda2 is None else lambda2),
             ),
-            counters=Counters(zero, zero, zero, zero, zero, zero),
+            counters=Counters(zero, zero, zero, zero, zero, zero, jnp.zeros((), jnp.float32)),
             key=k_run,
         )
 
     def step(self, state: TrainState) -> tuple[TrainState, dict]:
-        """One env step of Algorithm 1 for one seed."""
-        cfg, env, der = self.cfg, self.env, self.derived
+        """One env step of the method's curriculum (Algorithm 1 for ``ours``) for one seed."""
+        cfg, env, der, rule = self.cfg, self.env, self.derived, self.rule
         cur, cnt = state.curriculum, state.counters
         (
             key,
@@ -141,72 +174,84 @@ class Trainer:
         # Actions of both policies; uniform random ones during the warm-up.
         warm = cnt.env_steps < cfg.warmup_steps
         random_action = jax.random.uniform(k_random_act, (env.action_size,), minval=-1.0, maxval=1.0)
-        forward_action = jnp.where(
-            warm,
-            random_action,
-            self.forward_sac.sample_action(state.forward.actor_params, obs, k_forward_act),
-        )
-        reset_action = jnp.where(
-            warm, random_action, self.reset_sac.sample_action(state.reset.actor_params, obs, k_reset_act)
-        )
+        policy_forward = self.forward_sac.sample_action(state.forward.actor_params, obs, k_forward_act)
+        policy_reset = self.reset_sac.sample_action(state.reset.actor_params, obs, k_reset_act)
+        forward_action = jnp.where(warm, random_action, policy_forward)
+        reset_action = jnp.where(warm, random_action, policy_reset)
 
-        # Phase logic: the reset phase may hand over before acting (Algorithm 1, lines 7-10).
-        disc_prob = self.disc.prob(state.disc, obs, reset_action)
+        # Phase logic: the reset phase may hand over, and a forward phase abort, before acting.
+        score_action = forward_action if cfg.curriculum.score_with_forward_action else reset_action
+        disc_prob = self.disc.prob(state.disc, obs, score_action)
         in_reset = cur.phase == RESET
         signals = Signals(
             disc_prob=disc_prob,
             lambda1=cur.lambda1,
             lambda2=cur.lambda2,
             reset_steps=cur.phase_steps,
-            max_reset_steps=der.reset_steps,
+            in_initial_region=env.in_initial_region(state.env),
+            reset_q=self.reset_sac.q_value(state.reset.critic_params, obs, forward_action),
+            q_min=jnp.float32(self.q_min),
+            max_reset_steps=self.max_reset_steps,
         )
-        trial_begins = in_reset & self.rule.hand_over(signals)
-        forward_now = ~in_reset | trial_begins
-        forward_steps_before = jnp.where(trial_begins, 0, cur.phase_steps)
+        trial_begins = in_reset & rule.hand_over(signals)
+        abort = ~in_reset & ~warm & rule.abort_forward(signals)
+        forward_now = (~in_reset & ~abort) | trial_begins
+        forward_steps_before = jnp.where(in_reset, 0, cur.phase_steps)
+        reset_steps_before = jnp.where(in_reset, cur.phase_steps, 0)
         action = jnp.where(forward_now, forward_action, reset_action)
 
         next_env = env.step(state.env, action)
-        next_obs = next_env.obs
         finite = env.is_finite(next_env)
         success = env.success(next_env) & finite
-        safe_next_obs = jnp.where(finite, next_obs, obs)
+        next_obs = jnp.where(finite, next_env.obs, obs)
+        wrote_forward = forward_now & finite
+        wrote_reset = ~forward_now & finite
 
         # Buffers: each phase writes its own; nothing non-finite is stored.
         rnd_state = state.rnd
-        intrinsic, rnd_state, raw_bonus = self.rnd.reward(rnd_state, safe_next_obs, ~forward_now & finite)
+        intrinsic, rnd_state, raw_bonus = self.rnd.reward(rnd_state, next_obs, wrote_reset)
+        if rule.reset_reward == "initial_region":
+            intrinsic = env.in_initial_region(next_env).astype(jnp.float32) - 1.0
         trial_start = jnp.where(trial_begins, state.forward_buffer.ptr, cur.trial_start)
+        task_reward = success.astype(jnp.float32)
         forward_buffer = buffer_lib.add(
             state.forward_buffer,
-            Transition(
-                obs, forward_action, success.astype(jnp.float32), safe_next_obs, success.astype(jnp.float32)
-            ),
+            Transition(obs, forward_action, task_reward, next_obs, task_reward),
             cur.trial,
-            forward_now & finite,
+            wrote_forward,
         )
         reset_buffer = buffer_lib.add(
             state.reset_buffer,
-            Transition(obs, reset_action, intrinsic, safe_next_obs, jnp.float32(0.0)),
+            Transition(obs, reset_action, intrinsic, next_obs, jnp.float32(0.0)),
             cur.trial,
-            ~forward_now & finite,
+            wrote_reset,
         )
 
         # Trial end: relabel all its transitions with its outcome (the self-supervised labels).
-        trial_length = forward_steps_before + forward_now.astype(jnp.int32) * finite.astype(jnp.int32)
-        trial_ends = forward_now & (success | (trial_length >= der.forward_steps) | ~finite)
+        trial_length = forward_steps_before + wrote_forward.astype(jnp.int32)
+        trial_ends = (forward_now & (success | (trial_length >= der.forward_steps) | ~finite)) | abort
         forward_buffer = buffer_lib.relabel(
             forward_buffer, trial_start, trial_length, success, trial_ends, der.forward_steps
         )
 
-        # Manual reset after a failed trial; a non-finite state is reset too but counted apart.
-        manual = trial_ends & finite & self.rule.manual_reset_after_trial(success)
+        # Manual resets (counted in MR); a non-finite state is reset too, but counted apart.
+        reset_steps_after = reset_steps_before + (~forward_now).astype(jnp.int32)
+        manual = (trial_ends & finite & rule.manual_reset_after_trial(success)) | (
+            wrote_reset
+            & rule.manual_reset_after_reset_step(
+                reset_steps_after, env.in_initial_region(next_env), self.max_reset_steps
+            )
+        )
         must_reset = manual | ~finite
-        env_state = _select(must_reset, env.sample_initial_state(k_manual_reset), next_env)
+        sampler = env.sample_valid_state if rule.manual_reset_to == "valid" else env.sample_initial_state
+        env_state = _select(must_reset, sampler(k_manual_reset), next_env)
 
-        phase_steps = jnp.where(trial_begins, 1, cur.phase_steps + 1)
-        back_to_reset = trial_ends | (~finite & ~forward_now)
+        continue_forward = forward_now & ~trial_ends
         curriculum = cur.replace(
-            phase=jnp.where(back_to_reset, RESET, jnp.where(forward_now, FORWARD, RESET)).astype(jnp.int32),
-            phase_steps=jnp.where(back_to_reset, 0, phase_steps).astype(jnp.int32),
+            phase=jnp.where(continue_forward, FORWARD, RESET).astype(jnp.int32),
+            phase_steps=jnp.where(
+                continue_forward, trial_length, jnp.where(forward_now | ~finite, 0, reset_steps_after)
+            ).astype(jnp.int32),
             trial=cur.trial + trial_ends.astype(jnp.int32),
             trial_start=trial_start,
         )
@@ -217,6 +262,7 @@ class Trainer:
             manual_resets=cnt.manual_resets + manual.astype(jnp.int32),
             nonfinite_resets=cnt.nonfinite_resets + (~finite).astype(jnp.int32),
             reset_steps=cnt.reset_steps + (~forward_now).astype(jnp.int32),
+            task_reward=cnt.task_reward + task_reward,
         )
 
         # Updates: one gradient step for the role that acted (Algorithm 1, lines 14-15 and 21-24).
@@ -256,14 +302,15 @@ class Trainer:
             **_masked(rnd_metrics, "rnd", update_reset),
             **_masked(disc_metrics, "disc", update_forward),
             "reset/rnd_bonus": jnp.where(~forward_now, raw_bonus, nan),
-            "reset/intrinsic_reward": jnp.where(~forward_now, intrinsic, nan),
+            "reset/reward": jnp.where(~forward_now, intrinsic, nan),
             "curriculum/forward_fraction": forward_now.astype(jnp.float32),
             "curriculum/reset_fraction": (~forward_now).astype(jnp.float32),
             "curriculum/disc_prob": jnp.where(in_reset, disc_prob, nan),
             "curriculum/trial_success": jnp.where(trial_ends, success.astype(jnp.float32), nan),
             "curriculum/trial_length": jnp.where(trial_ends, trial_length.astype(jnp.float32), nan),
-            "curriculum/reset_length": jnp.where(trial_begins, cur.phase_steps.astype(jnp.float32), nan),
-            "train/reward": success.astype(jnp.float32),
+            "curriculum/reset_length": jnp.where(trial_begins, reset_steps_before.astype(jnp.float32), nan),
+            "curriculum/abort": jnp.where(in_reset, nan, abort.astype(jnp.float32)),
+            "train/reward": task_reward,
         }
         return new_state, metrics
 
@@ -272,14 +319,33 @@ class Trainer:
         return jax.lax.scan(lambda s, _: self.step(s), state, None, length=self.cfg.chunk_steps)
 
     def evaluate(self, state: TrainState, key: jax.Array) -> dict:
-        """AS and SR of one seed's deterministic forward policy from uniform valid states."""
+        """AS and SR of one seed's deterministic forward policy from uniform valid states (the
+        paper's metrics) and from the task's initial distribution (EARL's deployed evaluation)."""
         params = state.forward.actor_params
-        result = evaluate_policy(
-            self.env,
-            lambda obs: self.forward_sac.deterministic_action(params, obs),
-            key,
-            self.cfg.eval_episodes,
-            self.env.max_episode_steps,
-            initial="valid",
-        )
-        return {f"eval/{k}": v for k, v in result.items()}
+        key_valid, key_initial = jax.random.split(key)
+        out = {}
+        for name, initial, k in (("eval", "valid", key_valid), ("eval_deployed", "initial", key_initial)):
+            result = evaluate_policy(
+                self.env,
+                lambda obs: self.forward_sac.deterministic_action(params, obs),
+                k,
+                self.cfg.eval_episodes,
+                self.env.max_episode_steps,
+                initial=initial,
+            )
+            out.update({f"{name}/{m}": v for m, v in result.items()})
+        return out
+
+    def curriculum_grid(self, state: TrainState, probe: envs.EnvState, key: jax.Array) -> jax.Array:
+        """C(s, a) over probe states ``[P]``, with a ~ pi_r(.|s) as the curriculum scores it."""
+        obs = probe.obs
+        keys = jax.random.split(key, obs.shape[0])
+        if self.cfg.curriculum.score_with_forward_action:
+            actions = jax.vmap(self.forward_sac.sample_action, (None, 0, 0))(
+                state.forward.actor_params, obs, keys
+            )
+        else:
+            actions = jax.vmap(self.reset_sac.sample_action, (None, 0, 0))(
+                state.reset.actor_params, obs, keys
+            )
+        return self.disc.prob(state.disc, obs, actions)

@@ -25,7 +25,7 @@ from arl_jax.trainer import Trainer
 def measure(cfg: config_lib.Config, repeats: int) -> dict:
     trainer = Trainer(cfg)
     check_memory(trainer, jax.devices()[0])
-    state = jax.jit(jax.vmap(trainer.init))(trainer.seed_keys())
+    state = trainer.init_all()
     jax.block_until_ready(state)
 
     def run(s):

@@ -102,6 +102,10 @@ class Env(abc.ABC):
     def success(self, state: EnvState) -> jax.Array: ...
 
     @abc.abstractmethod
+    def in_initial_region(self, state: EnvState) -> jax.Array:
+        """True where the state is back in the task's initial region (LNT's reset goal)."""
+
+    @abc.abstractmethod
     def sample_valid_state(self, key: jax.Array) -> EnvState: ...
 
     @abc.abstractmethod

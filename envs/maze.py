@@ -166,3 +166,12 @@ class Maze:
         free = jnp.asarray(np.array([[ch != "#" for ch in line] for line in self.layout]))
         inside = (row >= 0) & (row < self.n_rows) & (col >= 0) & (col < self.n_cols)
         return inside & free[jnp.clip(row, 0, self.n_rows - 1), jnp.clip(col, 0, self.n_cols - 1)]
+
+    def grid(self, resolution: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Points ``resolution`` apart over the maze: x ``[W]``, y ``[H]``, and free ``[H, W]``."""
+        lo = -0.5 * self.scale
+        xs = np.arange(lo + resolution / 2, (self.n_cols - 0.5) * self.scale, resolution, dtype=np.float32)
+        ys = np.arange(lo + resolution / 2, (self.n_rows - 0.5) * self.scale, resolution, dtype=np.float32)
+        xx, yy = np.meshgrid(xs, ys)
+        free = np.asarray(self.in_free_cell(jnp.stack([xx, yy], axis=-1)))
+        return xs, ys, free

@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import mujoco
+import numpy as np
 
 from envs.base import Env, EnvState, mjx
 from envs.maze import LAYOUTS, Maze
@@ -71,7 +72,8 @@ class Maze2d(Env):
       U(-0.1, 0.1) per coordinate, zero velocity.
     ``sample_initial_state``: the free cell farthest from the goal by path
       length (first in reading order on ties) plus the same noise, zero
-      velocity. ``reset`` is the same distribution.
+      velocity. ``reset`` is the same distribution. ``in_initial_region``: within
+      0.5 m of that cell's centre (LNT's reset goal).
     State: ``EnvState.data`` (MJX data; qpos = (x, y), qvel = (vx, vy)) and
       ``EnvState.obs``. The env never resets itself.
     """
@@ -100,9 +102,19 @@ class Maze2d(Env):
     def success(self, state: EnvState) -> jax.Array:
         return jnp.linalg.norm(state.obs[..., :2] - self.goal_xy, axis=-1) <= SUCCESS_RADIUS
 
+    def in_initial_region(self, state: EnvState) -> jax.Array:
+        return jnp.linalg.norm(state.obs[..., :2] - self.initial_xy, axis=-1) <= SUCCESS_RADIUS
+
     def xy_state(self, xy: jax.Array) -> EnvState:
         """The ball at rest at ``xy``."""
         return self.set_state(xy.astype(jnp.float32), jnp.zeros(2, jnp.float32))
+
+    def probe_states(self, resolution: float = 0.1) -> tuple[EnvState, dict]:
+        """The ball at rest on a grid over the free cells, and the grid (for curriculum figures)."""
+        xs, ys, free = self.maze.grid(resolution)
+        xx, yy = np.meshgrid(xs, ys)
+        points = jnp.asarray(np.stack([xx[free], yy[free]], axis=-1))
+        return jax.vmap(self.xy_state)(points), {"x": xs, "y": ys, "free": free}
 
     def sample_valid_state(self, key: jax.Array) -> EnvState:
         return self.xy_state(self.maze.sample_free_xy(key, CELL_NOISE))

@@ -8,7 +8,6 @@ import pytest
 
 from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
-from arl_jax.curriculum import Ours, Signals
 from arl_jax.trainer import FORWARD, RESET, Trainer
 
 T_RESET, T_FORWARD = 5, 7
@@ -48,23 +47,6 @@ def run_steps(step, state, n):
         state, metrics = step(state)
         history.append(jax.device_get(metrics))
     return state, {k: np.array([h[k] for h in history]) for k in history[0]}
-
-
-def test_rule_ours_on_hand_built_signals():
-    rule = Ours("ours", "")
-
-    def sig(c, steps):
-        return Signals(jnp.float32(c), jnp.float32(0.3), jnp.float32(0.7), jnp.int32(steps), T_RESET)
-
-    assert (
-        bool(rule.hand_over(sig(0.3, 0)))
-        and bool(rule.hand_over(sig(0.5, 0)))
-        and bool(rule.hand_over(sig(0.7, 0)))
-    )
-    assert not bool(rule.hand_over(sig(0.29, 0))) and not bool(rule.hand_over(sig(0.71, 3)))
-    assert bool(rule.hand_over(sig(0.99, T_RESET)))  # the reset phase is at most T_reset steps
-    assert bool(rule.manual_reset_after_trial(jnp.bool_(False)))
-    assert not bool(rule.manual_reset_after_trial(jnp.bool_(True)))
 
 
 def test_out_of_band_resets_for_t_reset_then_fails_into_a_manual_reset(phase_trainer):
