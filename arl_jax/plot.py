@@ -1,0 +1,210 @@
+"""Figures and tables from run directories alone: ``python -m arl_jax.plot RUN_DIR...``.
+
+Makes, in ``--out`` (default: ``plots/`` beside the first run):
+- ``curves.png``: SR, AS and MR against env steps, mean and standard deviation over seeds, one line
+  per method (and success-probability range, where a run sweeps them): the paper's Fig. 3, 6 and 7.
+- ``results.md`` and ``results.csv``: final AS, SR and MR as mean and standard deviation (Table II).
+- ``curriculum_<run>.png``: the discriminator's success probability over the maze at several points
+  in training, with the allowed band [lambda1, lambda2] whitened (the paper's Fig. 4 and 5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+import json
+import sys
+from pathlib import Path
+
+import matplotlib
+import matplotlib.colors
+import matplotlib.ticker
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+CURVES = [
+    ("eval/success_rate", "success rate (SR)", "fraction of 100 episodes"),
+    ("eval/avg_steps", "average episode steps (AS)", "env steps"),
+    ("curriculum/manual_resets", "manual resets (MR)", "cumulative count"),
+]
+
+
+class RunError(ValueError):
+    """A directory that is not a readable run."""
+
+
+def load_run(run_dir: Path) -> tuple[dict, list[dict]]:
+    config_path, metrics_path = run_dir / "config.json", run_dir / "metrics.jsonl"
+    if not config_path.is_file() or not metrics_path.is_file():
+        raise RunError(f"{run_dir} is not a run directory (needs config.json and metrics.jsonl)")
+    meta = json.loads(config_path.read_text())
+    rows = [json.loads(line) for line in metrics_path.read_text().splitlines() if line.strip()]
+    if not rows:
+        raise RunError(f"{run_dir}/metrics.jsonl has no rows yet")
+    return meta, rows
+
+
+def label_of(meta: dict, row: dict) -> str:
+    ranges = meta.get("ranges", ["0.3/0.7"])
+    method = row.get("method", meta["config"]["method"])
+    return f"{method} [{row['range']}]" if len(ranges) > 1 else method
+
+
+def series(runs: list[tuple[dict, list[dict]]]) -> dict[str, dict[str, dict[int, list[float]]]]:
+    """label -> metric -> step -> values over seeds."""
+    out: dict = collections.defaultdict(
+        lambda: collections.defaultdict(lambda: collections.defaultdict(list))
+    )
+    for meta, rows in runs:
+        for row in rows:
+            for key, _, _ in CURVES:
+                if row.get(key) is not None:
+                    out[label_of(meta, row)][key][row["step"]].append(float(row[key]))
+    return out
+
+
+def _thousands(value, _position) -> str:
+    return f"{value / 1000:g}k" if value else "0"
+
+
+def plot_curves(runs, path: Path) -> None:
+    data = series(runs)
+    envs = sorted({meta["config"]["env"] for meta, _ in runs})
+    seeds = sorted({meta["config"]["seeds"] for meta, _ in runs})
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for label, metrics in sorted(data.items()):
+        for ax, (key, title, unit) in zip(axes, CURVES, strict=True):
+            steps = sorted(metrics[key])
+            mean = np.array([np.mean(metrics[key][s]) for s in steps])
+            std = np.array([np.std(metrics[key][s]) for s in steps])
+            ax.plot(steps, mean, label=label)
+            ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+            ax.set_title(title)
+            ax.set_xlabel("env steps per seed")
+            ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_thousands))
+            ax.set_ylabel(unit)
+            ax.grid(alpha=0.3)
+    axes[0].set_ylim(-0.02, 1.02)
+    axes[0].legend(loc="best", fontsize=8)
+    fig.suptitle(f"{', '.join(envs)}: mean and std over {'/'.join(map(str, seeds))} seeds")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def results_table(runs) -> list[dict]:
+    table = []
+    for meta, rows in runs:
+        last = max(r["step"] for r in rows)
+        final = [r for r in rows if r["step"] == last]
+        for label in sorted({label_of(meta, r) for r in final}):
+            group = [r for r in final if label_of(meta, r) == label]
+            entry = {"env": meta["config"]["env"], "method": label, "steps": last, "seeds": len(group)}
+            for key, name in (
+                ("eval/avg_steps", "AS"),
+                ("eval/success_rate", "SR"),
+                ("curriculum/manual_resets", "MR"),
+            ):
+                values = [r[key] for r in group if r.get(key) is not None]
+                entry[f"{name}_mean"] = float(np.mean(values))
+                entry[f"{name}_std"] = float(np.std(values))
+            table.append(entry)
+    return table
+
+
+def write_table(table: list[dict], out: Path) -> None:
+    with open(out / "results.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(table[0]))
+        writer.writeheader()
+        writer.writerows(table)
+    lines = [
+        "| env | method | steps | seeds | AS (lower is better) | SR (higher is better) "
+        "| MR (lower is better) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for t in table:
+        lines.append(
+            f"| {t['env']} | {t['method']} | {t['steps']:,} | {t['seeds']} "
+            f"| {t['AS_mean']:.1f} ± {t['AS_std']:.1f} "
+            f"| {t['SR_mean']:.2f} ± {t['SR_std']:.2f} | {t['MR_mean']:.1f} ± {t['MR_std']:.1f} |"
+        )
+    (out / "results.md").write_text("\n".join(lines) + "\n")
+
+
+def plot_curriculum(run_dir: Path, meta: dict, path: Path, panels: int = 4) -> bool:
+    """C over the maze at ``panels`` eval steps, for the run's first range that has a band."""
+    grid_dir = run_dir / "curriculum_grid"
+    files = sorted(grid_dir.glob("step_*.npy"))
+    if not (grid_dir / "grid.npz").is_file() or not files:
+        return False
+    grid = np.load(grid_dir / "grid.npz")
+    xs, ys, free = grid["x"], grid["y"], grid["free"]
+    chosen = [files[int(round(i))] for i in np.linspace(0, len(files) - 1, min(panels, len(files)))]
+    seeds = meta["config"]["seeds"]
+    ranges = meta.get("ranges", ["0.3/0.7"])
+    group = next((i for i, r in enumerate(ranges) if r != "none"), 0)
+    lambda1, lambda2 = (None, None) if ranges[group] == "none" else map(float, ranges[group].split("/"))
+    fig, axes = plt.subplots(1, len(chosen), figsize=(4 * len(chosen) + 1, 4), squeeze=False)
+    image = None
+    for ax, file in zip(axes[0], chosen, strict=True):
+        probs = np.load(file).astype(np.float32)[group * seeds : (group + 1) * seeds].mean(axis=0)
+        field = np.full(free.shape, np.nan, np.float32)
+        field[free] = probs
+        extent = (xs[0], xs[-1], ys[0], ys[-1])
+        image = ax.imshow(field, origin="lower", extent=extent, vmin=0, vmax=1, cmap="viridis")
+        ax.imshow(np.where(free, np.nan, 1.0), origin="lower", extent=extent, cmap="Greys", vmin=0, vmax=1.5)
+        if lambda1 is not None:
+            in_band = (field >= lambda1) & (field <= lambda2)
+            ax.imshow(
+                np.where(in_band, 1.0, np.nan),
+                origin="lower",
+                extent=extent,
+                alpha=0.45,
+                cmap=matplotlib.colors.ListedColormap(["white"]),
+            )
+        ax.set_title(f"step {int(file.stem.split('_')[1]):,}")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+    band = "no band (none)" if lambda1 is None else f"whitened: allowed band {lambda1} <= C <= {lambda2}"
+    fig.suptitle(
+        f"{meta['config']['env']} ({meta['config']['method']}): C(s, a), a ~ pi_r, mean over {seeds} "
+        f"seeds; {band}"
+    )
+    fig.colorbar(image, ax=axes[0].tolist(), label="success probability C(s, a)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m arl_jax.plot",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("runs", nargs="+", type=Path, help="run directories")
+    p.add_argument("--out", type=Path, help="output folder (default: plots/ beside the first run)")
+    args = p.parse_args(argv)
+    try:
+        runs = [load_run(r) for r in args.runs]
+    except RunError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    out = args.out or args.runs[0].parent / "plots"
+    out.mkdir(parents=True, exist_ok=True)
+    plot_curves(runs, out / "curves.png")
+    write_table(results_table(runs), out)
+    made = [out / "curves.png", out / "results.md", out / "results.csv"]
+    for run_dir, (meta, _) in zip(args.runs, runs, strict=True):
+        path = out / f"curriculum_{run_dir.name}.png"
+        if plot_curriculum(run_dir, meta, path):
+            made.append(path)
+    print("\n".join(str(m) for m in made))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
