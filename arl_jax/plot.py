@@ -187,12 +187,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("runs", nargs="+", type=Path, help="run directories")
     p.add_argument("--out", type=Path, help="output folder (default: plots/ beside the first run)")
+    p.add_argument(
+        "--max-step", type=int, help="use rows up to this env step only (compare runs at equal steps)"
+    )
     args = p.parse_args(argv)
     try:
         runs = [load_run(r) for r in args.runs]
     except RunError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if args.max_step is not None:
+        runs = [(meta, [r for r in rows if r["step"] <= args.max_step]) for meta, rows in runs]
     out = args.out or args.runs[0].parent / "plots"
     out.mkdir(parents=True, exist_ok=True)
     plot_curves(runs, out / "curves.png")
