@@ -1,0 +1,85 @@
+"""Each baseline's manual-reset rule inside the real step, on hand-built situations."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from arl_jax import config as config_lib
+from arl_jax.trainer import RESET, Trainer
+
+T_RESET, T_FORWARD = 5, 7
+
+
+def make(method, *overrides, warmup=10000):
+    cfg = config_lib.load(
+        "tiny",
+        [
+            f"method={method}",
+            f"curriculum.reset_steps={T_RESET}",
+            f"curriculum.forward_steps={T_FORWARD}",
+            f"warmup_steps={warmup}",
+            "seeds=1",
+            *overrides,
+        ],
+    )
+    trainer = Trainer(cfg)
+    return trainer, jax.jit(trainer.step), trainer.init(jax.random.PRNGKey(0))
+
+
+def run_steps(step, state, n):
+    history = []
+    for _ in range(n):
+        state, metrics = step(state)
+        history.append(jax.device_get(metrics))
+    return state, {k: np.array([h[k] for h in history]) for k in history[0]}
+
+
+def test_reset_rl_counts_every_episode_success_included():
+    trainer, step, state = make("reset_rl")
+    state = state.replace(env=trainer.env.xy_state(trainer.env.goal_xy))
+    state, m = run_steps(step, state, 1 + 2 * T_FORWARD)
+    assert m["curriculum/forward_fraction"].min() == 1.0  # no reset phase at all
+    assert m["curriculum/trial_success"][0] == 1.0  # a success ...
+    assert int(state.counters.trials) == 3 and int(state.counters.manual_resets) == 3  # ... is counted too
+    xy = np.asarray(state.env.obs[:2])
+    assert np.abs(xy - np.asarray(trainer.env.initial_xy)).max() <= 0.1 + 1e-6
+
+
+def test_oracle_rl_resets_to_uniform_valid_states():
+    trainer, step, state = make("oracle_rl")
+    starts = []
+    for _ in range(12):
+        state, _ = run_steps(step, state, T_FORWARD)
+        starts.append(np.asarray(state.env.obs[:2]))
+    assert int(state.counters.manual_resets) == 12
+    cells = {trainer.env.maze.xy_cell(p) for p in starts}
+    assert len(cells) >= 4  # not the single initial cell
+    assert all(bool(trainer.env.maze.in_free_cell(jnp.asarray(p))) for p in starts)
+
+
+def test_r3l_resets_for_exactly_t_reset_steps_whatever_c_says():
+    trainer, step, state = make("r3l")
+    state, m = run_steps(step, state, 2 * (T_RESET + T_FORWARD))
+    expected = ([0] * T_RESET + [1] * T_FORWARD) * 2
+    np.testing.assert_array_equal(m["curriculum/forward_fraction"], expected)
+    assert int(state.counters.manual_resets) == 2  # both trials failed from the far start
+
+
+def test_lnt_aborts_early_without_a_manual_reset():
+    # q_min above any reset value: every forward phase aborts before its second action.
+    trainer, step, state = make("lnt", "lnt.q_min=1e9", warmup=0)
+    state, m = run_steps(step, state, 8)
+    np.testing.assert_array_equal(m["curriculum/forward_fraction"], [1, 0] * 4)
+    np.testing.assert_array_equal(m["curriculum/abort"][1::2], 1)
+    assert int(state.counters.trials) == 4 and int(state.counters.manual_resets) == 0
+
+
+def test_lnt_resets_manually_when_the_reset_policy_does_not_return():
+    trainer, step, state = make("lnt", "lnt.q_min=-1e9")
+    # A forward phase that ended at the goal, far from the initial region.
+    state = state.replace(env=trainer.env.xy_state(trainer.env.goal_xy))
+    state, m = run_steps(step, state, T_RESET + 1)
+    np.testing.assert_array_equal(m["curriculum/forward_fraction"], [0] * T_RESET + [1])
+    np.testing.assert_array_equal(m["reset/reward"][:T_RESET], -1)  # not home: in region - 1
+    assert int(state.counters.manual_resets) == 1
+    assert int(state.curriculum.phase) != RESET  # back in the initial region: forward again

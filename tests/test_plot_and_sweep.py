@@ -1,0 +1,64 @@
+"""A swept run of the CLI, its TensorBoard logs, and the figures made from the run directory."""
+
+import json
+
+import pytest
+
+from arl_jax import plot, train
+
+
+@pytest.fixture(scope="module")
+def swept_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "sweep"
+    code = train.main(
+        [
+            "--config", "tiny", "--out", str(out), "--no-progress", "--seeds", "2",
+            "--sweep", "curriculum.lambda1=none,0.3", "--sweep", "curriculum.lambda2=none,0.7",
+        ]
+    )  # fmt: skip
+    assert code == 0
+    return out
+
+
+def test_a_sweep_trains_every_range_side_by_side(swept_run):
+    rows = [json.loads(line) for line in (swept_run / "metrics.jsonl").read_text().splitlines()]
+    last = [r for r in rows if r["step"] == 400]
+    assert sorted((r["range"], r["seed"]) for r in last) == [
+        ("0.3/0.7", 0),
+        ("0.3/0.7", 1),
+        ("none", 0),
+        ("none", 1),
+    ]
+    none = [r for r in last if r["range"] == "none"]
+    assert all(r["curriculum/lambda1"] is None for r in none)
+    # Without the discriminator's check every reset phase runs its full T_reset (50) steps.
+    assert all(r["curriculum/reset_length"] in (None, 50.0) for r in none)
+    for key in ("eval_deployed/success_rate", "train/continuing_reward", "curriculum/reset_step_fraction"):
+        assert all(key in r for r in last)
+    assert list(swept_run.glob("events.out.tfevents.*"))
+    assert len(list((swept_run / "curriculum_grid").glob("step_*.npy"))) == 3
+
+
+def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
+    assert plot.main([str(swept_run), "--out", str(tmp_path)]) == 0
+    for name in ("curves.png", "results.md", "results.csv", f"curriculum_{swept_run.name}.png"):
+        assert (tmp_path / name).stat().st_size > 1000 or name.endswith((".md", ".csv"))
+    table = (tmp_path / "results.md").read_text()
+    assert "ours [none]" in table and "ours [0.3/0.7]" in table and "± " in table
+
+
+def test_plot_rejects_what_is_not_a_run(tmp_path, capsys):
+    assert plot.main([str(tmp_path)]) == 2
+    assert "not a run directory" in capsys.readouterr().err
+
+
+def test_sweep_errors_are_clear(tmp_path, capsys):
+    args = ["--config", "tiny", "--out", str(tmp_path / "x"), "--no-progress"]
+    assert train.main([*args, "--sweep", "forward.alpha=0.1,0.2"]) == 2
+    assert "curriculum.lambda1" in capsys.readouterr().err
+    assert (
+        train.main([*args, "--sweep", "curriculum.lambda1=0.1,0.2", "--sweep", "curriculum.lambda2=0.5"]) == 2
+    )
+    assert "equal counts" in capsys.readouterr().err
+    assert train.main([*args, "--sweep", "curriculum.lambda1=0.8,0.2"]) == 2  # 0.8 > lambda2 0.7
+    assert "lambda1" in capsys.readouterr().err
