@@ -39,8 +39,8 @@ class SACConfig:
     alpha: float = 0.4
     """Entropy temperature (fixed, as in the paper's Table I)."""
     entropy_backup: bool = True
-    """Put the entropy bonus in the critic's target. With a terminal on success and alpha 0.4 it
-    makes never reaching the goal worth ~alpha*H/(1-gamma) >> 1, so the forward policy turns it off."""
+    """Put the entropy bonus in the critic's target. Off for the forward policy: with a terminal on
+    success and alpha 0.4 it makes never reaching the goal worth ~alpha*H/(1-gamma) >> 1."""
 
 
 @dataclasses.dataclass(frozen=True)

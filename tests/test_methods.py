@@ -1,37 +1,10 @@
 """Each baseline's manual-reset rule inside the real step, on hand-built situations."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
+from stepping import T_FORWARD, T_RESET, make, run_steps
 
-from arl_jax import config as config_lib
-from arl_jax.trainer import RESET, Trainer
-
-T_RESET, T_FORWARD = 5, 7
-
-
-def make(method, *overrides, warmup=10000):
-    cfg = config_lib.load(
-        "tiny",
-        [
-            f"method={method}",
-            f"curriculum.reset_steps={T_RESET}",
-            f"curriculum.forward_steps={T_FORWARD}",
-            f"warmup_steps={warmup}",
-            "seeds=1",
-            *overrides,
-        ],
-    )
-    trainer = Trainer(cfg)
-    return trainer, jax.jit(trainer.step), trainer.init(jax.random.PRNGKey(0))
-
-
-def run_steps(step, state, n):
-    history = []
-    for _ in range(n):
-        state, metrics = step(state)
-        history.append(jax.device_get(metrics))
-    return state, {k: np.array([h[k] for h in history]) for k in history[0]}
+from arl_jax.trainer import RESET
 
 
 def test_reset_rl_counts_every_episode_success_included():

@@ -5,12 +5,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from stepping import T_FORWARD, T_RESET, make, run_steps
 
 from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
 from arl_jax.trainer import FORWARD, RESET, Trainer
-
-T_RESET, T_FORWARD = 5, 7
 
 
 def with_constant_disc(state, logit):
@@ -27,26 +26,7 @@ def with_constant_disc(state, logit):
 
 @pytest.fixture(scope="module")
 def phase_trainer():
-    # A long warm-up: random actions and no updates, so the discriminator stays as set.
-    cfg = config_lib.load(
-        "tiny",
-        [
-            f"curriculum.reset_steps={T_RESET}",
-            f"curriculum.forward_steps={T_FORWARD}",
-            "warmup_steps=10000",
-            "seeds=1",
-        ],
-    )
-    trainer = Trainer(cfg)
-    return trainer, jax.jit(trainer.step), trainer.init(jax.random.PRNGKey(0))
-
-
-def run_steps(step, state, n):
-    history = []
-    for _ in range(n):
-        state, metrics = step(state)
-        history.append(jax.device_get(metrics))
-    return state, {k: np.array([h[k] for h in history]) for k in history[0]}
+    return make("ours")
 
 
 def test_out_of_band_resets_for_t_reset_then_fails_into_a_manual_reset(phase_trainer):

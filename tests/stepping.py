@@ -1,0 +1,36 @@
+"""Shared by the step tests: a one-seed trainer on the tiny config, stepped one step at a time."""
+
+import jax
+import numpy as np
+
+from arl_jax import config as config_lib
+from arl_jax.trainer import Trainer
+
+T_RESET, T_FORWARD = 5, 7
+
+
+def make(method="ours", *overrides, warmup=10000):
+    """A jitted single-seed step and its initial state. A long warm-up means random actions and no
+    updates, so learners stay as a test sets them."""
+    cfg = config_lib.load(
+        "tiny",
+        [
+            f"method={method}",
+            f"curriculum.reset_steps={T_RESET}",
+            f"curriculum.forward_steps={T_FORWARD}",
+            f"warmup_steps={warmup}",
+            "seeds=1",
+            *overrides,
+        ],
+    )
+    trainer = Trainer(cfg)
+    return trainer, jax.jit(trainer.step), trainer.init(jax.random.PRNGKey(0))
+
+
+def run_steps(step, state, n):
+    """``n`` steps; the metrics of each, stacked ``[n]``."""
+    history = []
+    for _ in range(n):
+        state, metrics = step(state)
+        history.append(jax.device_get(metrics))
+    return state, {k: np.array([h[k] for h in history]) for k in history[0]}
