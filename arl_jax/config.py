@@ -99,6 +99,19 @@ class LNTConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class CheckpointConfig:
+    """Orbax checkpoints of the whole train state in RUN_DIR/checkpoints."""
+
+    every: int = 100_000
+    """Env steps between checkpoints, taken at the first log step (eval_every) at least this far from
+    the last; one is also saved at the end and on Ctrl-C or SIGTERM."""
+    keep: int = 3
+    """Checkpoints kept (the newest)."""
+    buffers: bool = True
+    """Save the replay buffers too (needed for an exact resume; large at the paper's capacity)."""
+
+
+@dataclasses.dataclass(frozen=True)
 class BufferConfig:
     """Replay buffers (one forward and one reset buffer per seed)."""
 
@@ -144,6 +157,8 @@ class Config:
     """Replay buffers."""
     lnt: LNTConfig = LNTConfig()
     """Settings of the lnt method."""
+    checkpoint: CheckpointConfig = CheckpointConfig()
+    """Checkpointing."""
 
 
 def _field_types(cls) -> dict[str, Any]:
@@ -252,10 +267,11 @@ def resolve_config_path(name: str | Path) -> Path:
 def load(
     config_file: str | Path | None = None,
     overrides: list[str] | None = None,
+    base: Config | None = None,
     **fields: Any,
 ) -> Config:
-    """Defaults, then a TOML file, then ``key=value`` overrides, then keyword fields."""
-    cfg = Config()
+    """``base`` (default: the defaults), then a TOML file, then ``key=value`` overrides, then fields."""
+    cfg = base or Config()
     if config_file is not None:
         with open(resolve_config_path(config_file), "rb") as f:
             cfg = _apply(cfg, tomllib.load(f))
@@ -299,6 +315,8 @@ def validate(cfg: Config) -> None:
         cfg.eval_every % cfg.chunk_steps == 0,
         f"chunk_steps ({cfg.chunk_steps}) must divide eval_every ({cfg.eval_every})",
     )
+    need(cfg.checkpoint.every >= 1, f"checkpoint.every must be >= 1, got {cfg.checkpoint.every}")
+    need(cfg.checkpoint.keep >= 1, f"checkpoint.keep must be >= 1, got {cfg.checkpoint.keep}")
     need(cfg.eval_episodes >= 1, f"eval_episodes must be >= 1, got {cfg.eval_episodes}")
     c = cfg.curriculum
     for lambda1, lambda2 in lambda_groups(c):
@@ -362,6 +380,36 @@ class Derived:
     reset_steps: int
     forward_steps: int
     buffer_capacity: int
+
+
+SHAPE_KEYS = (
+    "env",
+    "seeds",
+    "curriculum.sweep_lambda1",
+    "curriculum.sweep_lambda2",
+    "forward.hidden_sizes",
+    "reset.hidden_sizes",
+    "rnd.hidden_sizes",
+    "rnd.embedding_size",
+    "disc.hidden_sizes",
+    "method",
+)
+
+
+def get_key(cfg: Config, key: str) -> Any:
+    value = cfg
+    for part in key.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def shape_differences(old: Config, new: Config) -> list[str]:
+    """What differs between two configs in ways a saved train state cannot follow."""
+    return [
+        f"{k}: {get_key(old, k)!r} -> {get_key(new, k)!r}"
+        for k in SHAPE_KEYS
+        if get_key(old, k) != get_key(new, k)
+    ]
 
 
 def derived(cfg: Config, max_episode_steps: int) -> Derived:

@@ -8,6 +8,7 @@ An episode that starts inside the goal region succeeds in 0 steps.
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -57,3 +58,128 @@ def evaluate_policy(
         "avg_steps": jnp.mean(jnp.minimum(first, horizon).astype(jnp.float32)),
         "success_rate": jnp.mean((first <= horizon).astype(jnp.float32)),
     }
+
+
+def _load(target: Path, seed_index: int | None):
+    """Config, trainer and the agents' state of a run directory or one checkpoint step folder."""
+    import json
+
+    from arl_jax import checkpoint as checkpoint_lib
+    from arl_jax import config as config_lib
+    from arl_jax.trainer import Trainer
+
+    run_dir, step = target, None
+    if (target / "_CHECKPOINT_METADATA").exists() or target.parent.name == "checkpoints":
+        run_dir, step = target.parent.parent, int(target.name)
+    if not (run_dir / "config.json").is_file():
+        raise checkpoint_lib.CheckpointError(f"{target} is neither a run directory nor a checkpoint folder")
+    meta = json.loads((run_dir / "config.json").read_text())
+    cfg = config_lib.from_dict(meta["config"])
+    cfg = config_lib.load(None, [f"buffer.capacity={meta['derived']['buffer_capacity']}"], base=cfg)
+    mngr = checkpoint_lib.manager(run_dir, keep=cfg.checkpoint.keep, read_only=True)
+    step = mngr.latest_step() if step is None else step
+    if step is None or step not in mngr.all_steps():
+        raise checkpoint_lib.CheckpointError(
+            f"{run_dir} has no complete checkpoint{'' if step is None else f' at step {step}'}"
+        )
+    trainer = Trainer(cfg)
+    if seed_index is not None and not 0 <= seed_index < trainer.n_seeds:
+        raise checkpoint_lib.CheckpointError(
+            f"--seed-index {seed_index} is out of range: the run has {trainer.n_seeds} seeds"
+        )
+    template = jax.eval_shape(trainer.init_all)
+    state = checkpoint_lib.restore(mngr, step, template, include_buffers=False)
+    return cfg, trainer, state, step
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m arl_jax.evaluate RUN_DIR_OR_CHECKPOINT [--episodes N] [--seed-index i] [--heatmap F]``."""
+    import argparse
+    import sys
+
+    import numpy as np
+
+    from arl_jax.checkpoint import CheckpointError
+
+    p = argparse.ArgumentParser(
+        prog="python -m arl_jax.evaluate",
+        description="AS and SR of a checkpoint's deterministic forward policy.",
+    )
+    p.add_argument("target", type=Path, help="run directory (latest checkpoint) or checkpoints/<step> folder")
+    p.add_argument("--episodes", type=int, default=100, help="episodes per seed and start distribution")
+    p.add_argument("--seed-index", type=int, help="evaluate only this seed of the program")
+    p.add_argument("--heatmap", type=Path, help="PNG of C(s, a), a ~ pi_r, over the env's valid states")
+    p.add_argument("--key", type=int, default=0, help="random seed of the evaluation")
+    args = p.parse_args(argv)
+    if args.episodes < 1:
+        p.error("--episodes must be >= 1")
+    try:
+        cfg, trainer, state, step = _load(args.target, args.seed_index)
+    except CheckpointError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    seeds = range(trainer.n_seeds) if args.seed_index is None else [args.seed_index]
+    pick = np.asarray(list(seeds))
+    state = jax.tree.map(lambda x: x[pick], state)
+    env, sac, horizon = trainer.env, trainer.forward_sac, trainer.env.max_episode_steps
+
+    def one_seed(s, key):
+        policy = lambda obs: sac.deterministic_action(s.forward.actor_params, obs)  # noqa: E731
+        k_valid, k_initial = jax.random.split(key)
+        return (
+            evaluate_policy(env, policy, k_valid, args.episodes, horizon, "valid"),
+            evaluate_policy(env, policy, k_initial, args.episodes, horizon, "initial"),
+        )
+
+    keys = jax.random.split(jax.random.PRNGKey(args.key), len(pick))
+    valid, initial = jax.device_get(jax.jit(jax.vmap(one_seed))(state, keys))
+    print(f"{cfg.env} {cfg.method}, checkpoint step {step:,}, {args.episodes} episodes per seed")
+    print(f"{'seed':>5} {'AS uniform':>11} {'SR uniform':>11} {'AS initial':>11} {'SR initial':>11}")
+    for i, seed in enumerate(pick):
+        print(
+            f"{seed:>5} {valid['avg_steps'][i]:>11.1f} {valid['success_rate'][i]:>11.2f} "
+            f"{initial['avg_steps'][i]:>11.1f} {initial['success_rate'][i]:>11.2f}"
+        )
+
+    def ms(x):
+        return f"{np.mean(x):.2f} ± {np.std(x):.2f}"
+
+    print(
+        f"{'mean':>5} {ms(valid['avg_steps']):>11} {ms(valid['success_rate']):>11} "
+        f"{ms(initial['avg_steps']):>11} {ms(initial['success_rate']):>11}"
+    )
+    if args.heatmap:
+        _heatmap(trainer, state, args.heatmap, step)
+        print(f"heatmap: {args.heatmap}")
+    return 0
+
+
+def _heatmap(trainer, state, path: Path, step: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    probe, grid = trainer.env.probe_states()
+    keys = jax.random.split(jax.random.PRNGKey(1), state.counters.env_steps.shape[0])
+    probs = np.asarray(jax.jit(jax.vmap(trainer.curriculum_grid, (0, None, 0)))(state, probe, keys)).mean(
+        axis=0
+    )
+    field = np.full(grid["free"].shape, np.nan, np.float32)
+    field[grid["free"]] = probs
+    xs, ys = grid["x"], grid["y"]
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    image = ax.imshow(field, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), vmin=0, vmax=1)
+    fig.colorbar(image, label="success probability C(s, a)")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{trainer.cfg.env}: C(s, a), a ~ pi_r, step {step:,}")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

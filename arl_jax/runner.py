@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import platform
+import signal
 import sys
 import time
 from pathlib import Path
@@ -19,6 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 from arl_jax import __version__
+from arl_jax import checkpoint as checkpoint_lib
 from arl_jax.config import Config, ConfigError, range_name, to_dict
 from arl_jax.trainer import Trainer
 
@@ -127,8 +129,42 @@ class TensorBoard:
         self.writer.close()
 
 
-def train(cfg: Config, out_dir: str | Path, progress: bool = True) -> Path:
-    """Train ``cfg`` and write the run directory; returns its path."""
+class StopRequest:
+    """Ctrl-C or SIGTERM asks the loop to stop after the chunk in flight (a second Ctrl-C stops at once).
+
+    A flag rather than an exception, so the state donated to the running chunk is never lost.
+    """
+
+    def __init__(self):
+        self.requested = False
+        self.previous = {}
+
+    def _handle(self, signum, frame):
+        if self.requested and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self.previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+
+
+def _truncate_rows(path: Path, after_step: int) -> None:
+    """Drop metric rows logged after ``after_step`` (written after the checkpoint a run resumes from)."""
+    if not path.exists():
+        return
+    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    kept = [line for line in lines if json.loads(line)["step"] <= after_step]
+    path.write_text("".join(line + "\n" for line in kept))
+
+
+def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool = False) -> Path:
+    """Train ``cfg`` and write the run directory; with ``resume``, continue from its latest checkpoint."""
     trainer = Trainer(cfg)
     device = jax.devices()[0]
     check_memory(trainer, device)
@@ -138,8 +174,16 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True) -> Path:
     run_dir = Path(out_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     metrics_path = run_dir / "metrics.jsonl"
-    if metrics_path.exists() and metrics_path.stat().st_size:
-        raise ConfigError(f"{run_dir} already holds a run (metrics.jsonl); choose another --out")
+    mngr = checkpoint_lib.manager(run_dir, cfg.checkpoint.keep)
+    start_step = 0
+    if resume:
+        start_step = mngr.latest_step()
+        if start_step is None:
+            raise checkpoint_lib.CheckpointError(f"{run_dir} has no checkpoint to resume from")
+    elif metrics_path.exists() and metrics_path.stat().st_size:
+        raise ConfigError(
+            f"{run_dir} already holds a run (metrics.jsonl); choose another --out or --resume it"
+        )
     range_names = [range_name(*g) for g in trainer.groups]
     probe, grid = trainer.env.probe_states()
     meta = {
@@ -169,18 +213,38 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True) -> Path:
     score_grid = jax.jit(jax.vmap(trainer.curriculum_grid, (0, None, 0)))
 
     log = MetricLog(metrics_path)
-    board = TensorBoard(run_dir, range_names)
     state = trainer.init_all()
-    n_chunks = cfg.steps // cfg.chunk_steps
+    last_checkpoint = 0
+    if resume:
+        saved = checkpoint_lib.read_meta(mngr, start_step)
+        state = checkpoint_lib.restore(mngr, start_step, state, saved["buffers"])
+        log.sums = {k: np.asarray(v, np.float32) for k, v in saved["log"]["sums"].items()}
+        log.counts = {k: np.asarray(v, np.float32) for k, v in saved["log"]["counts"].items()}
+        last_checkpoint = start_step
+        _truncate_rows(metrics_path, start_step)
+        if not saved["buffers"]:
+            print(
+                "resuming without buffers: they restart empty, so the run is not an exact continuation",
+                file=sys.stderr,
+            )
+    board = TensorBoard(run_dir, range_names)
     bar = tqdm(
         total=cfg.steps,
+        initial=start_step,
         unit="step",
         disable=not progress,
         dynamic_ncols=True,
         desc=f"{cfg.method} {cfg.env} x{n}",
     )
     start = time.time()
-    last_time, last_step = start, 0
+    last_time, last_step = start, start_step
+
+    def save_checkpoint(step: int) -> None:
+        log_state = {
+            "sums": {k: np.asarray(v).tolist() for k, v in log.sums.items()},
+            "counts": {k: np.asarray(v).tolist() for k, v in log.counts.items()},
+        }
+        checkpoint_lib.save(mngr, step, state, {**meta, "log": log_state}, cfg.checkpoint.buffers)
 
     def log_step(step: int) -> None:
         nonlocal last_time, last_step
@@ -227,19 +291,31 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True) -> Path:
             MR=f"{np.mean(counters.manual_resets):.0f}",
         )
 
+    step = start_step
     try:
-        log_step(0)
-        for i in range(n_chunks):
-            state, reduced = run_chunk(state)
-            log.add(reduced)
-            step = (i + 1) * cfg.chunk_steps
-            bar.update(cfg.chunk_steps)
-            if step % cfg.eval_every == 0 or step == cfg.steps:
-                log_step(step)
-    except KeyboardInterrupt:
-        bar.close()
-        print(f"interrupted; metrics up to the last log step are in {metrics_path}", file=sys.stderr)
-        raise
+        with StopRequest() as stop:
+            if not resume:
+                log_step(0)
+            while step < cfg.steps and not stop.requested:
+                state, reduced = run_chunk(state)
+                log.add(reduced)
+                step += cfg.chunk_steps
+                bar.update(cfg.chunk_steps)
+                if step % cfg.eval_every == 0 or step == cfg.steps:
+                    log_step(step)
+                    if step - last_checkpoint >= cfg.checkpoint.every or step == cfg.steps:
+                        save_checkpoint(step)
+                        last_checkpoint = step
+            if stop.requested:
+                if step > last_checkpoint:
+                    save_checkpoint(step)
+                bar.close()
+                print(
+                    f"stopped at step {step:,}: checkpoint saved, metrics in {metrics_path}; "
+                    f"continue with --resume {run_dir}",
+                    file=sys.stderr,
+                )
+                raise KeyboardInterrupt
     finally:
         board.close()
     bar.close()

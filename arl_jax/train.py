@@ -8,6 +8,7 @@ dedicated flags (--env, --method, --seeds, --steps, --seed).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -64,9 +65,32 @@ def build_parser() -> argparse.ArgumentParser:
         + ", ".join(SWEEPABLE)
         + " (repeated flags are paired; 'none' for both: no discriminator check)",
     )
+    p.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue RUN_DIR from its latest checkpoint (its config; --steps, --set may extend it)",
+    )
     p.add_argument("--out", help="run directory (default: runs/<env>-<method>-<time>)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
+
+
+def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict):
+    """The saved run's config with the new overrides; refused if they change the state's shapes."""
+    path = run_dir / "config.json"
+    if not path.is_file():
+        raise config_lib.ConfigError(f"{run_dir} is not a run directory (no config.json)")
+    meta = json.loads(path.read_text())
+    saved = config_lib.from_dict(meta["config"])
+    cfg = config_lib.load(config_file, overrides, base=saved, **flags)
+    # Keep the buffers as allocated: a longer run must not grow them.
+    cfg = config_lib.load(None, [f"buffer.capacity={meta['derived']['buffer_capacity']}"], base=cfg)
+    differences = config_lib.shape_differences(saved, cfg)
+    if differences:
+        raise config_lib.ConfigError(
+            f"cannot resume {run_dir} with a config that changes the train state: " + "; ".join(differences)
+        )
+    return cfg, run_dir
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -83,11 +107,15 @@ def main(argv: list[str] | None = None) -> int:
         if v is not None
     }
     try:
-        cfg = config_lib.load(args.config, args.set + sweep_overrides(args.sweep), **flags)
-        out = args.out or Path("runs") / f"{cfg.env}-{cfg.method}-{time.strftime('%Y%m%d-%H%M%S')}"
+        overrides = args.set + sweep_overrides(args.sweep)
+        if args.resume:
+            cfg, out = resume_config(Path(args.resume), args.config, overrides, flags)
+        else:
+            cfg = config_lib.load(args.config, overrides, **flags)
+            out = args.out or Path("runs") / f"{cfg.env}-{cfg.method}-{time.strftime('%Y%m%d-%H%M%S')}"
         from arl_jax.runner import train  # imports jax; after argument errors are reported
 
-        run_dir = train(cfg, out, progress=not args.no_progress)
+        run_dir = train(cfg, out, progress=not args.no_progress, resume=bool(args.resume))
     except (config_lib.ConfigError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -1,4 +1,12 @@
 import os
+import tempfile
 
-# Tests run on the CPU; keep XLA from grabbing every core's worth of threads per test.
+# Tests run on the CPU, and are dominated by compiling small programs: compile them fast.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
+
+import jax  # noqa: E402
+
+# Many tests compile the same tiny-config programs: share compilations across them.
+jax.config.update("jax_compilation_cache_dir", os.path.join(tempfile.gettempdir(), "arl_jax_test_xla_cache"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)

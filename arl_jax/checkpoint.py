@@ -1,0 +1,107 @@
+"""Orbax checkpoints of the whole seed-stacked TrainState, with the config and versions.
+
+A checkpoint is a step folder under ``RUN_DIR/checkpoints`` holding the items ``state`` (every
+non-empty array of the TrainState but the buffers, keyed by its tree path), ``buffers`` (the
+replay buffers, unless turned off) and ``meta`` (JSON: step, config, derived values, versions,
+whether buffers are inside, and the host loop's metric accumulators, so that a resumed run logs
+exactly what an uninterrupted one would).
+Orbax writes a step to a temporary folder and renames it when complete, so a half-written
+checkpoint is never listed as a step.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+BUFFER_FIELDS = ("forward_buffer", "reset_buffer")
+
+
+class CheckpointError(ValueError):
+    """A missing, corrupt or incompatible checkpoint."""
+
+
+def _is_buffer(name: str) -> bool:
+    return name.startswith(tuple(f".{f}" for f in BUFFER_FIELDS))
+
+
+def _flatten(tree, buffers: bool) -> dict[str, np.ndarray]:
+    """Path -> array for every non-empty leaf (Orbax refuses zero-size arrays) of the buffers
+    (``buffers=True``) or of everything else."""
+    out = {}
+    for path, leaf in jax.tree_util.tree_leaves_with_path(tree):
+        name = jax.tree_util.keystr(path)
+        if _is_buffer(name) == buffers and np.size(leaf):
+            out[name] = leaf
+    return out
+
+
+def _unflatten(arrays: dict[str, Any], template):
+    """Put restored arrays into ``template``'s tree; leaves absent from ``arrays`` keep the template's."""
+    paths, treedef = jax.tree_util.tree_flatten_with_path(template)
+    leaves = [arrays.get(jax.tree_util.keystr(p), leaf) for p, leaf in paths]
+    return jax.tree_util.tree_unflatten(treedef, leaves)
+
+
+def tree_nbytes(tree) -> int:
+    return sum(np.size(x) * np.dtype(x.dtype).itemsize for x in jax.tree.leaves(tree))
+
+
+def manager(run_dir: str | Path, keep: int, read_only: bool = False) -> ocp.CheckpointManager:
+    options = ocp.CheckpointManagerOptions(
+        max_to_keep=keep, create=not read_only, enable_async_checkpointing=False, read_only=read_only
+    )
+    return ocp.CheckpointManager(Path(run_dir).resolve() / "checkpoints", options=options)
+
+
+def save(mngr: ocp.CheckpointManager, step: int, state, meta: dict, include_buffers: bool) -> None:
+    """Save ``state`` at ``step``; fails before writing if the host cannot hold a copy."""
+    import psutil
+
+    items = {"state": _flatten(state, buffers=False)}
+    if include_buffers:
+        items["buffers"] = _flatten(state, buffers=True)
+    need = sum(tree_nbytes(v) for v in items.values())
+    have = psutil.virtual_memory().available
+    if need > 0.9 * have:
+        raise CheckpointError(
+            f"a checkpoint at step {step} needs {need / 2**30:.1f} GiB of host memory and "
+            f"{have / 2**30:.1f} GiB are free; set --set checkpoint.buffers=false to leave the buffers out"
+        )
+    args = {k: ocp.args.StandardSave(v) for k, v in items.items()}
+    args["meta"] = ocp.args.JsonSave({**meta, "step": step, "buffers": include_buffers})
+    mngr.save(step, args=ocp.args.Composite(**args), force=True)
+    mngr.wait_until_finished()
+
+
+def read_meta(mngr: ocp.CheckpointManager, step: int) -> dict:
+    try:
+        return mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore())).meta
+    except Exception as e:  # Orbax raises many types for a damaged folder
+        raise CheckpointError(
+            f"checkpoint step {step} in {mngr.directory} is corrupt ({type(e).__name__})"
+        ) from None
+
+
+def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: bool):
+    """The saved TrainState at ``step`` in the shape of ``template`` (abstract or concrete); the
+    buffers stay the template's unless ``include_buffers``."""
+    shapes = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), template)
+    args = {"state": ocp.args.StandardRestore(_flatten(shapes, buffers=False))}
+    if include_buffers:
+        args["buffers"] = ocp.args.StandardRestore(_flatten(shapes, buffers=True))
+    try:
+        restored = mngr.restore(step, args=ocp.args.Composite(**args))
+    except Exception as e:
+        first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(
+            f"checkpoint step {step} in {mngr.directory} does not fit this config or is corrupt: {first_line}"
+        ) from None
+    arrays = dict(restored["state"])
+    if include_buffers:
+        arrays.update(restored["buffers"])
+    return _unflatten(arrays, template)

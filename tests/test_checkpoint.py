@@ -1,0 +1,101 @@
+"""Checkpoints: round trip, a stop that saves, an exact resume that ignores a half-written step."""
+
+import json
+import os
+import signal
+
+import jax
+import numpy as np
+import pytest
+
+from arl_jax import checkpoint as checkpoint_lib
+from arl_jax import config as config_lib
+from arl_jax import runner, train
+from arl_jax.trainer import Trainer
+
+# Buffers smaller than the steps, so a shorter first leg allocates what the full run does.
+TINY = ["--config", "tiny", "--set", "buffer.capacity=200", "--no-progress"]
+
+
+def rows(path):
+    out = []
+    for line in path.read_text().splitlines():
+        row = json.loads(line)
+        row.pop("time"), row.pop("seed_steps_per_second")
+        out.append(row)
+    return out
+
+
+@pytest.mark.slow  # the stop-and-resume test below covers save and restore in the default run
+def test_round_trip_with_and_without_buffers(tmp_path):
+    trainer = Trainer(config_lib.load("tiny"))
+    state = trainer.init_all()
+    state, _ = jax.jit(jax.vmap(trainer.chunk))(state)  # non-trivial contents
+    mngr = checkpoint_lib.manager(tmp_path, keep=2)
+    checkpoint_lib.save(mngr, 100, state, {"note": "x"}, include_buffers=True)
+    checkpoint_lib.save(mngr, 200, state, {}, include_buffers=False)
+    checkpoint_lib.save(mngr, 300, state, {}, include_buffers=True)
+    assert mngr.all_steps() == [200, 300]  # keep = 2
+    restored = checkpoint_lib.restore(mngr, 300, trainer.init_all(), include_buffers=True)
+    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(restored), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    fresh = trainer.init_all()
+    partial = checkpoint_lib.restore(mngr, 200, fresh, include_buffers=False)
+    np.testing.assert_array_equal(partial.forward_buffer.obs, fresh.forward_buffer.obs)  # not saved
+    np.testing.assert_array_equal(partial.counters.env_steps, state.counters.env_steps)
+    assert checkpoint_lib.read_meta(mngr, 200)["buffers"] is False
+
+
+def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch):
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert train.main([*TINY, "--out", str(full)]) == 0
+
+    # SIGTERM arrives during the first chunk: the loop stops after it, saves and exits.
+    original_add = runner.MetricLog.add
+    sent = []
+
+    def add_then_terminate(self, reduced):
+        original_add(self, reduced)
+        if not sent:
+            sent.append(True)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(runner.MetricLog, "add", add_then_terminate)
+    assert train.main([*TINY, "--out", str(part)]) == 130
+    monkeypatch.setattr(runner.MetricLog, "add", original_add)
+    mngr = checkpoint_lib.manager(part, keep=3)
+    assert mngr.latest_step() == 100  # mid-way between log steps
+
+    # A half-written later step (Orbax's temporary folder) is never taken for a checkpoint.
+    (part / "checkpoints" / "300.orbax-checkpoint-tmp-1234").mkdir()
+    assert checkpoint_lib.manager(part, keep=3).latest_step() == 100
+
+    assert train.main(["--resume", str(part), "--no-progress"]) == 0
+    assert rows(part / "metrics.jsonl") == rows(full / "metrics.jsonl")
+
+
+def test_resume_refuses_shape_changes_and_missing_runs(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    cfg = config_lib.load("tiny")
+    (run / "config.json").write_text(
+        json.dumps({"config": config_lib.to_dict(cfg), "derived": {"buffer_capacity": 400}})
+    )
+    assert train.main(["--resume", str(run), "--set", "forward.hidden_sizes=8,8", "--no-progress"]) == 2
+    assert "forward.hidden_sizes" in capsys.readouterr().err
+    assert train.main(["--resume", str(run), "--seeds", "3", "--no-progress"]) == 2
+    assert "seeds: 2 -> 3" in capsys.readouterr().err
+    assert train.main(["--resume", str(run), "--no-progress"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    assert train.main(["--resume", str(tmp_path / "nothing"), "--no-progress"]) == 2
+    assert "not a run directory" in capsys.readouterr().err
+
+
+def test_a_save_that_cannot_fit_in_host_memory_fails_clearly(tmp_path, monkeypatch):
+    import psutil
+
+    trainer = Trainer(config_lib.load("tiny"))
+    state = trainer.init_all()
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: type("M", (), {"available": 1000})())
+    with pytest.raises(checkpoint_lib.CheckpointError, match="checkpoint.buffers=false"):
+        checkpoint_lib.save(checkpoint_lib.manager(tmp_path, 1), 0, state, {}, include_buffers=True)
