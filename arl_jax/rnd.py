@@ -52,9 +52,9 @@ class RND:
     def reward(self, state: RNDState, next_obs: jax.Array, record: jax.Array):
         """Normalised intrinsic reward of one state; folds its bonus into the running std if ``record``."""
         bonus = self.bonus(state, next_obs)
-        stats = running_statistics.update(
-            state.bonus_stats, bonus[None], weights=record.astype(jnp.float32)[None]
-        )
+        # Brax's update with weight 0 divides 0 by 0 before the first recorded bonus: select instead.
+        updated = running_statistics.update(state.bonus_stats, bonus[None])
+        stats = jax.tree.map(lambda new, old: jnp.where(record, new, old), updated, state.bonus_stats)
         # Until two bonuses are recorded the variance is zero; divide by one then.
         std = jnp.where(stats.summed_variance > 0, stats.std, 1.0)
         return bonus / std, state.replace(bonus_stats=stats), bonus

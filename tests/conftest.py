@@ -1,9 +1,8 @@
 import os
 import tempfile
 
-# Tests run on the CPU, and are dominated by compiling small programs: compile them fast.
+# Tests run on the CPU.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
 
 import jax  # noqa: E402
 

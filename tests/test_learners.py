@@ -118,3 +118,14 @@ def test_rnd_reward_is_normalised_by_the_running_std():
     # A state not recorded (record=False) leaves the statistics alone.
     _, same, _ = rnd.reward(state, obs[0] * 100, jnp.bool_(False))
     np.testing.assert_allclose(same.bonus_stats.std, state.bonus_stats.std)
+
+
+def test_rnd_statistics_stay_finite_when_the_first_state_is_not_recorded():
+    # A run whose first step is a forward step records nothing first (a 0/0 in a weighted update).
+    rnd = RND(2, RNDConfig(hidden_sizes=(8,), embedding_size=4))
+    state = rnd.init(jax.random.PRNGKey(0))
+    _, state, _ = rnd.reward(state, jnp.ones(2), jnp.bool_(False))
+    for o in jax.random.normal(jax.random.PRNGKey(1), (5, 2)):
+        reward, state, _ = rnd.reward(state, o, jnp.bool_(True))
+        assert np.isfinite(float(reward))
+    assert np.isfinite(float(state.bonus_stats.std)) and np.isfinite(float(state.bonus_stats.mean))
