@@ -89,6 +89,11 @@ def _load(target: Path, seed_index: int | None):
         )
     template = jax.eval_shape(trainer.init_all)
     state = checkpoint_lib.restore(mngr, step, template, include_buffers=False)
+    # Evaluation needs no buffers: drop their placeholders; the rest left unrestored is empty arrays.
+    state = state.replace(forward_buffer=None, reset_buffer=None)
+    state = jax.tree.map(
+        lambda x: jnp.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x, state
+    )
     return cfg, trainer, state, step
 
 
@@ -111,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--heatmap", type=Path, help="PNG of C(s, a), a ~ pi_r, over the env's valid states")
     p.add_argument("--key", type=int, default=0, help="random seed of the evaluation")
     args = p.parse_args(argv)
+    import absl.logging
+
+    absl.logging.set_verbosity("error")  # Orbax's notes on read-only managers
     if args.episodes < 1:
         p.error("--episodes must be >= 1")
     try:

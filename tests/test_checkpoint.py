@@ -10,7 +10,7 @@ import pytest
 
 from arl_jax import checkpoint as checkpoint_lib
 from arl_jax import config as config_lib
-from arl_jax import runner, train
+from arl_jax import evaluate, runner, train
 from arl_jax.trainer import Trainer
 
 # Buffers smaller than the steps, so a shorter first leg allocates what the full run does.
@@ -46,7 +46,7 @@ def test_round_trip_with_and_without_buffers(tmp_path):
     assert checkpoint_lib.read_meta(mngr, 200)["buffers"] is False
 
 
-def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch):
+def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     full, part = tmp_path / "full", tmp_path / "part"
     assert train.main([*TINY, "--out", str(full)]) == 0
 
@@ -72,6 +72,16 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch):
 
     assert train.main(["--resume", str(part), "--no-progress"]) == 0
     assert rows(part / "metrics.jsonl") == rows(full / "metrics.jsonl")
+
+    # The evaluation CLI on that checkpoint, and its one-line errors.
+    assert evaluate.main([str(part), "--episodes", "4", "--heatmap", str(tmp_path / "c.png")]) == 0
+    out = capsys.readouterr().out
+    assert "checkpoint step 400" in out and "SR uniform" in out and "±" in out
+    assert (tmp_path / "c.png").stat().st_size > 1000
+    assert evaluate.main([str(part), "--seed-index", "5"]) == 2
+    assert "out of range" in capsys.readouterr().err
+    assert evaluate.main([str(tmp_path / "missing")]) == 2
+    assert "neither a run directory" in capsys.readouterr().err
 
 
 def test_resume_refuses_shape_changes_and_missing_runs(tmp_path, capsys):
