@@ -290,6 +290,18 @@ def from_dict(data: dict[str, Any]) -> Config:
     return cfg
 
 
+def saved_run(run_dir: Path) -> tuple[Config, Config]:
+    """A run directory's saved config, and the same with ``buffer.capacity`` pinned to the buffers
+    it allocated (so restoring with more steps never grows them). ConfigError if it is no run."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise ConfigError(f"{run_dir} is not a run directory (no config.json)")
+    meta = json.loads(path.read_text())
+    saved = from_dict(meta["config"])
+    capacity = meta["derived"]["buffer_capacity"]
+    return saved, dataclasses.replace(saved, buffer=dataclasses.replace(saved.buffer, capacity=capacity))
+
+
 def to_dict(cfg: Config) -> dict[str, Any]:
     return dataclasses.asdict(cfg)
 

@@ -62,8 +62,6 @@ def evaluate_policy(
 
 def _load(target: Path, seed_index: int | None):
     """Config, trainer and the agents' state of a run directory or one checkpoint step folder."""
-    import json
-
     from arl_jax import checkpoint as checkpoint_lib
     from arl_jax import config as config_lib
     from arl_jax.trainer import Trainer
@@ -73,9 +71,7 @@ def _load(target: Path, seed_index: int | None):
         run_dir, step = target.parent.parent, int(target.name)
     if not (run_dir / "config.json").is_file():
         raise checkpoint_lib.CheckpointError(f"{target} is neither a run directory nor a checkpoint folder")
-    meta = json.loads((run_dir / "config.json").read_text())
-    cfg = config_lib.from_dict(meta["config"])
-    cfg = config_lib.load(None, [f"buffer.capacity={meta['derived']['buffer_capacity']}"], base=cfg)
+    _, cfg = config_lib.saved_run(run_dir)
     mngr = checkpoint_lib.manager(run_dir, keep=cfg.checkpoint.keep, read_only=True)
     step = mngr.latest_step() if step is None else step
     if step is None or step not in mngr.all_steps():

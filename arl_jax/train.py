@@ -8,7 +8,6 @@ dedicated flags (--env, --method, --seeds, --steps, --seed).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -77,14 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict):
     """The saved run's config with the new overrides; refused if they change the state's shapes."""
-    path = run_dir / "config.json"
-    if not path.is_file():
-        raise config_lib.ConfigError(f"{run_dir} is not a run directory (no config.json)")
-    meta = json.loads(path.read_text())
-    saved = config_lib.from_dict(meta["config"])
+    saved, pinned = config_lib.saved_run(run_dir)
     cfg = config_lib.load(config_file, overrides, base=saved, **flags)
-    # Keep the buffers as allocated: a longer run must not grow them.
-    cfg = config_lib.load(None, [f"buffer.capacity={meta['derived']['buffer_capacity']}"], base=cfg)
+    cfg = config_lib.load(None, [f"buffer.capacity={pinned.buffer.capacity}"], base=cfg)
     differences = config_lib.shape_differences(saved, cfg)
     if differences:
         raise config_lib.ConfigError(
