@@ -87,20 +87,52 @@ def read_meta(mngr: ocp.CheckpointManager, step: int) -> dict:
         ) from None
 
 
+def _saved_shapes(mngr: ocp.CheckpointManager, step: int, item: str) -> dict[str, tuple] | None:
+    """Path -> shape of the arrays saved in one item, from Orbax's metadata; None if unreadable."""
+    try:
+        metadata = ocp.StandardCheckpointer().metadata(Path(mngr.directory) / str(step) / item)
+        return {name: tuple(leaf.shape) for name, leaf in metadata.item_metadata.items()}
+    except Exception:
+        return None
+
+
+def _misfit(saved: dict[str, tuple], wanted: dict[str, Any]) -> str | None:
+    """What differs between the saved arrays and the ones this config needs, or None."""
+    problems = []
+    for name, leaf in wanted.items():
+        if name not in saved:
+            problems.append(f"{name} is not saved")
+        elif saved[name] != tuple(leaf.shape):
+            problems.append(f"{name} saved with shape {saved[name]}, this config needs {tuple(leaf.shape)}")
+    problems += [f"{name} is saved but this config has no such array" for name in saved if name not in wanted]
+    if not problems:
+        return None
+    more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+    return problems[0] + more
+
+
 def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: bool):
     """The saved TrainState at ``step`` in the shape of ``template`` (abstract or concrete); the
-    buffers stay the template's unless ``include_buffers``."""
+    buffers stay the template's unless ``include_buffers``. A checkpoint whose arrays do not fit
+    the template, or whose files are damaged, raises CheckpointError saying which."""
     shapes = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), template)
-    args = {"state": ocp.args.StandardRestore(_flatten(shapes, buffers=False))}
+    wanted = {"state": _flatten(shapes, buffers=False)}
     if include_buffers:
-        args["buffers"] = ocp.args.StandardRestore(_flatten(shapes, buffers=True))
+        wanted["buffers"] = _flatten(shapes, buffers=True)
+    where = f"checkpoint step {step} in {mngr.directory}"
+    for item, arrays in wanted.items():
+        saved = _saved_shapes(mngr, step, item)
+        if saved is None:
+            raise CheckpointError(f"{where} is corrupt: the metadata of its {item!r} arrays cannot be read")
+        misfit = _misfit(saved, arrays)
+        if misfit:
+            raise CheckpointError(f"{where} does not fit this config: {misfit}")
+    args = {item: ocp.args.StandardRestore(arrays) for item, arrays in wanted.items()}
     try:
         restored = mngr.restore(step, args=ocp.args.Composite(**args))
     except Exception as e:
         first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(
-            f"checkpoint step {step} in {mngr.directory} does not fit this config or is corrupt: {first_line}"
-        ) from None
+        raise CheckpointError(f"{where} is corrupt: {first_line}") from None
     arrays = dict(restored["state"])
     if include_buffers:
         arrays.update(restored["buffers"])

@@ -94,7 +94,8 @@ def _load(target: Path, seed_index: int | None):
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m arl_jax.evaluate RUN_DIR_OR_CHECKPOINT [--episodes N] [--seed-index i] [--heatmap F]``."""
+    """``python -m arl_jax.evaluate RUN_DIR_OR_CHECKPOINT [--episodes N] [--seed-index i] [--heatmap F]
+    [--video F.mp4]``."""
     import argparse
     import sys
 
@@ -110,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=100, help="episodes per seed and start distribution")
     p.add_argument("--seed-index", type=int, help="evaluate only this seed of the program")
     p.add_argument("--heatmap", type=Path, help="PNG of C(s, a), a ~ pi_r, over the env's valid states")
+    p.add_argument("--video", type=Path, help="MP4 of the deterministic forward policy (one seed)")
+    p.add_argument("--video-episodes", type=int, default=3, help="episodes in the video, from uniform starts")
     p.add_argument("--key", type=int, default=0, help="random seed of the evaluation")
     args = p.parse_args(argv)
     import absl.logging
@@ -117,6 +120,10 @@ def main(argv: list[str] | None = None) -> int:
     absl.logging.set_verbosity("error")  # Orbax's notes on read-only managers
     if args.episodes < 1:
         p.error("--episodes must be >= 1")
+    if args.video_episodes < 1:
+        p.error("--video-episodes must be >= 1")
+    if args.video and args.video.suffix.lower() != ".mp4":
+        p.error("--video must name an .mp4 file")
     try:
         cfg, trainer, state, step = _load(args.target, args.seed_index)
     except CheckpointError as e:
@@ -155,7 +162,55 @@ def main(argv: list[str] | None = None) -> int:
     if args.heatmap:
         _heatmap(trainer, state, args.heatmap, step)
         print(f"heatmap: {args.heatmap}")
+    if args.video:
+        from envs.render import RenderError
+
+        try:
+            n_frames = _video(
+                trainer, jax.tree.map(lambda x: x[0], state), args.video, args.video_episodes, args.key
+            )
+        except RenderError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(f"video: {args.video} ({args.video_episodes} episodes of seed {pick[0]}, {n_frames} frames)")
     return 0
+
+
+def _video(trainer, state, path: Path, episodes: int, key: int, max_fps: float = 30.0) -> int:
+    """Render ``episodes`` rollouts of one seed's deterministic forward policy from uniform valid
+    starts, each until its first success (held for half a second) or the horizon."""
+    import numpy as np
+
+    from envs.render import render_frames, write_video
+
+    env, sac = trainer.env, trainer.forward_sac
+    horizon = env.max_episode_steps
+
+    def episode(k):
+        start = env.sample_valid_state(k)
+
+        def step(s, _):
+            nxt = env.step(s, sac.deterministic_action(state.forward.actor_params, s.obs))
+            return nxt, (nxt.data.qpos, env.success(nxt))
+
+        _, (qpos, success) = jax.lax.scan(step, start, None, length=horizon)
+        return jnp.concatenate([start.data.qpos[None], qpos]), jnp.concatenate(
+            [env.success(start)[None], success]
+        )
+
+    keys = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(key), 1), episodes)
+    qpos, success = jax.device_get(jax.jit(jax.vmap(episode))(keys))
+    stride = max(1, int(round(1.0 / (env.dt * max_fps))))
+    fps = 1.0 / (env.dt * stride)
+    hold = int(0.5 * fps)
+    clips = []
+    for q, ok in zip(qpos, success, strict=True):
+        end = int(np.argmax(ok)) + 1 if ok.any() else len(q)
+        clip = q[:end:stride]
+        clips.append(np.concatenate([clip, np.repeat(clip[-1:], hold, axis=0)]))
+    frames = render_frames(env, np.concatenate(clips))
+    write_video(path, frames, fps)
+    return len(frames)
 
 
 def _heatmap(trainer, state, path: Path, step: int) -> None:

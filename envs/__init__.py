@@ -5,7 +5,14 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+
+# MuJoCo picks its OpenGL backend when first imported. Without a display, render offscreen
+# through EGL (Mesa's software EGL on a CPU machine, the driver's on a GPU one) unless the user
+# chose a backend (MUJOCO_GL=osmesa, glfw, ...).
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
 
 from envs.base import Env, EnvState
 from envs.maze2d import Maze2d

@@ -111,6 +111,20 @@ class Env(abc.ABC):
     @abc.abstractmethod
     def sample_initial_state(self, key: jax.Array) -> EnvState: ...
 
+    def render_model(self) -> mujoco.MjModel:
+        """The model frames are drawn with: the physics model's joints (same qpos layout), plus
+        whatever markers help a viewer (goal regions, a floor)."""
+        return self.mj_model
+
+    def render_camera(self) -> mujoco.MjvCamera:
+        """A free camera that shows the whole scene."""
+        camera = mujoco.MjvCamera()
+        model = self.render_model()
+        camera.lookat[:] = model.stat.center
+        camera.distance = 1.5 * model.stat.extent
+        camera.elevation = -45.0
+        return camera
+
     def describe(self) -> dict[str, Any]:
         """Sizes and timing, for logs and checkpoints."""
         return {

@@ -90,6 +90,11 @@ class Maze:
         """Centre of a cell in metres."""
         return np.array([col * self.scale, (self.n_rows - 1 - row) * self.scale], np.float32)
 
+    def extent(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Centre and half-size (x, y) in metres of the maze's bounding box, walls included."""
+        centre = ((self.n_cols - 1) / 2 * self.scale, (self.n_rows - 1) / 2 * self.scale)
+        return centre, (self.n_cols / 2 * self.scale, self.n_rows / 2 * self.scale)
+
     def xy_cell(self, xy: np.ndarray) -> tuple[int, int]:
         """The cell containing a point (nearest centre)."""
         col = int(np.round(xy[0] / self.scale))

@@ -16,7 +16,7 @@ SUCCESS_RADIUS = 0.5
 CELL_NOISE = 0.1
 
 
-def point_mass_xml(maze: Maze) -> str:
+def point_mass_xml(maze: Maze, visuals: bool = False) -> str:
     """MJCF of the point mass and the maze's walls.
 
     Physics as D4RL's point maze: ball of radius 0.1 and density 1000 on two
@@ -26,13 +26,24 @@ def point_mass_xml(maze: Maze) -> str:
     constraint per contact instead of four), no gravity and no floor (the ball
     has no vertical joint), Newton with one iteration and four line-search
     steps, and Euler damping off (damping 1 on a 4.19 kg ball at 0.01 s is far
-    from needing implicit integration).
+    from needing implicit integration). ``visuals`` adds, for rendering only, a floor and the goal
+    region as a translucent disc (neither collides).
     """
     walls = "\n".join(
         f'    <geom name="wall{i}" type="box" pos="{cx:.4f} {cy:.4f} 0" size="{hx:.4f} {hy:.4f} 0.5"'
         ' contype="0" conaffinity="1" condim="1" rgba="0.7 0.5 0.3 1"/>'
         for i, ((cx, cy), (hx, hy)) in enumerate(maze.wall_boxes())
     )
+    extras = ""
+    if visuals:
+        (cx, cy), (hx, hy) = maze.extent()
+        gx, gy = maze.goal_xy
+        extras = (
+            f'    <geom name="floor" type="plane" pos="{cx} {cy} -0.1" size="{hx} {hy} 0.1" contype="0"'
+            ' conaffinity="0" rgba="0.9 0.9 0.85 1"/>\n'
+            f'    <geom name="goal" type="cylinder" pos="{gx} {gy} -0.09" size="{SUCCESS_RADIUS} 0.005"'
+            ' contype="0" conaffinity="0" rgba="0.2 0.8 0.2 0.5"/>\n'
+        )
     return f"""
 <mujoco model="maze2d">
   <compiler angle="radian"/>
@@ -41,7 +52,7 @@ def point_mass_xml(maze: Maze) -> str:
   </option>
   <worldbody>
     <light pos="0 0 10" dir="0 0 -1"/>
-{walls}
+{extras}{walls}
     <body name="ball" pos="0 0 0">
       <joint name="ball_x" type="slide" axis="1 0 0" damping="1" limited="false"/>
       <joint name="ball_y" type="slide" axis="0 1 0" damping="1" limited="false"/>
@@ -92,6 +103,20 @@ class Maze2d(Env):
         super().__init__(mujoco.MjModel.from_xml_string(self.xml))
         self.goal_xy = jnp.asarray(self.maze.goal_xy)
         self.initial_xy = jnp.asarray(self.maze.cell_xy(*self.maze.farthest_cell))
+
+    def render_model(self) -> mujoco.MjModel:
+        if not hasattr(self, "_render_model"):
+            self._render_model = mujoco.MjModel.from_xml_string(point_mass_xml(self.maze, visuals=True))
+        return self._render_model
+
+    def render_camera(self) -> mujoco.MjvCamera:
+        """Looking straight down on the whole maze."""
+        (cx, cy), (hx, hy) = self.maze.extent()
+        camera = mujoco.MjvCamera()
+        camera.lookat[:] = (cx, cy, 0.0)
+        camera.distance = 2.0 * max(hx, hy)
+        camera.elevation, camera.azimuth = -90.0, 90.0
+        return camera
 
     def _post_physics(self, data: mjx.Data) -> mjx.Data:
         return data.replace(qvel=jnp.clip(data.qvel, -MAX_SPEED, MAX_SPEED))

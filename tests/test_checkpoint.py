@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 
 import jax
@@ -46,6 +47,7 @@ def test_round_trip_with_and_without_buffers(tmp_path):
     assert checkpoint_lib.read_meta(mngr, 200)["buffers"] is False
 
 
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # imageio's ffmpeg child process
 def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     full, part = tmp_path / "full", tmp_path / "part"
     assert train.main([*TINY, "--out", str(full)]) == 0
@@ -82,6 +84,49 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     assert "out of range" in capsys.readouterr().err
     assert evaluate.main([str(tmp_path / "missing")]) == 2
     assert "neither a run directory" in capsys.readouterr().err
+
+    # A video of the deterministic forward policy, rendered offscreen.
+    video = tmp_path / "policy.mp4"
+    assert (
+        evaluate.main(
+            [
+                str(part / "checkpoints" / "400"),
+                "--episodes",
+                "2",
+                "--video",
+                str(video),
+                "--video-episodes",
+                "1",
+                "--seed-index",
+                "1",
+            ]
+        )
+        == 0
+    )
+    assert "video:" in capsys.readouterr().out
+    import imageio.v3 as iio
+
+    frames = iio.imread(video)
+    assert frames.ndim == 4 and frames.shape[0] > 10 and frames.shape[-1] == 3
+    assert frames[0].std() > 5  # a picture, not a blank frame
+
+    # A corrupt checkpoint and one that does not fit its run's config: one-line errors saying which.
+    broken = tmp_path / "broken"
+    shutil.copytree(part, broken)
+    for f in (broken / "checkpoints" / "400" / "state").rglob("*"):
+        if f.is_file() and f.stat().st_size > 100:
+            f.write_bytes(b"garbage" * 10)
+    assert evaluate.main([str(broken), "--episodes", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "400" in err and "is corrupt" in err
+    misfit = tmp_path / "misfit"
+    shutil.copytree(part, misfit)
+    saved = json.loads((misfit / "config.json").read_text())
+    saved["config"]["forward"]["hidden_sizes"] = [8, 8]
+    (misfit / "config.json").write_text(json.dumps(saved))
+    assert evaluate.main([str(misfit), "--episodes", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "does not fit this config" in err and "shape (2, 8)" in err
 
 
 def test_resume_refuses_shape_changes_and_missing_runs(tmp_path, capsys):
