@@ -126,7 +126,7 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     (misfit / "config.json").write_text(json.dumps(saved))
     assert evaluate.main([str(misfit), "--episodes", "2"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "does not fit this config" in err and "shape (2, 8)" in err
+    assert err.count("\n") == 1 and "does not fit this config" in err and "needs (2, 8)" in err
 
 
 def test_resume_refuses_shape_changes_and_missing_runs(tmp_path, capsys):
