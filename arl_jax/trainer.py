@@ -311,6 +311,7 @@ class Trainer:
             "curriculum/reset_length": jnp.where(trial_begins, reset_steps_before.astype(jnp.float32), nan),
             "curriculum/abort": jnp.where(in_reset, nan, abort.astype(jnp.float32)),
             "train/reward": task_reward,
+            **{f"env/{k}": v.astype(jnp.float32) for k, v in env.diagnostics(next_env).items()},
         }
         return new_state, metrics
 

@@ -14,6 +14,7 @@ from collections.abc import Callable
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
+from envs.antmaze import AntMaze
 from envs.base import Env, EnvState
 from envs.maze2d import Maze2d
 
@@ -21,6 +22,7 @@ _REGISTRY: dict[str, Callable[[], Env]] = {
     "maze2d_1way": lambda: Maze2d("1way"),
     "maze2d_2way": lambda: Maze2d("2way"),
     "maze2d_4way": lambda: Maze2d("4way"),
+    "antmaze_4way": lambda: AntMaze("4way"),
 }
 
 

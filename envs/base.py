@@ -111,6 +111,11 @@ class Env(abc.ABC):
     @abc.abstractmethod
     def sample_initial_state(self, key: jax.Array) -> EnvState: ...
 
+    def diagnostics(self, state: EnvState) -> dict[str, jax.Array]:
+        """Named per-state flags worth logging (the trainer logs each as ``env/<name>``, the
+        fraction of steps where it holds)."""
+        return {}
+
     def render_model(self) -> mujoco.MjModel:
         """The model frames are drawn with: the physics model's joints (same qpos layout), plus
         whatever markers help a viewer (goal regions, a floor)."""
