@@ -115,7 +115,10 @@ def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: b
     """The saved TrainState at ``step`` in the shape of ``template`` (abstract or concrete); the
     buffers stay the template's unless ``include_buffers``. A checkpoint whose arrays do not fit
     the template, or whose files are damaged, raises CheckpointError saying which."""
-    shapes = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), template)
+    # Restored arrays take the template's sharding: a run resumes on any number of devices.
+    shapes = jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None)), template
+    )
     wanted = {"state": _flatten(shapes, buffers=False)}
     if include_buffers:
         wanted["buffers"] = _flatten(shapes, buffers=True)

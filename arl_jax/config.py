@@ -133,6 +133,9 @@ class Config:
     """Base random seed; seed i of a run uses fold_in(PRNGKey(seed), i)."""
     steps: int = 1_000_000
     """Env steps per seed."""
+    devices: int | None = None
+    """Devices to spread the seeds over (a `seed` mesh axis); unset: as many of the visible devices
+    as divide the seed count evenly."""
     batch_size: int = 256
     """Batch size of every update."""
     warmup_steps: int = 5_000
@@ -318,6 +321,7 @@ def validate(cfg: Config) -> None:
             raise ConfigError(message)
 
     need(cfg.seeds >= 1, f"seeds must be >= 1, got {cfg.seeds}")
+    need(cfg.devices is None or cfg.devices >= 1, f"devices must be >= 1 or unset, got {cfg.devices}")
     need(cfg.steps >= 1, f"steps must be >= 1, got {cfg.steps}")
     need(cfg.batch_size >= 1, f"batch_size must be >= 1, got {cfg.batch_size}")
     need(cfg.warmup_steps >= 0, f"warmup_steps must be >= 0, got {cfg.warmup_steps}")

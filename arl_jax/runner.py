@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from arl_jax import __version__
+from arl_jax import __version__, sharding
 from arl_jax import checkpoint as checkpoint_lib
 from arl_jax.config import Config, ConfigError, range_name, to_dict
 from arl_jax.trainer import Trainer
@@ -54,15 +54,15 @@ def available_memory(device: jax.Device) -> int | None:
     return None
 
 
-def check_memory(trainer: Trainer, device: jax.Device) -> None:
-    """Fail before allocating when the buffers cannot fit."""
-    need = trainer.buffer_bytes()
+def check_memory(trainer: Trainer, device: jax.Device, n_devices: int = 1) -> None:
+    """Fail before allocating when the buffers cannot fit (each of ``n_devices`` holds its share)."""
+    need = trainer.buffer_bytes() / n_devices
     have = available_memory(device)
     if have is not None and need > 0.8 * have:
-        per_slot = need / (2 * trainer.n_seeds * trainer.derived.buffer_capacity)
-        fits = int(0.8 * have / (2 * trainer.n_seeds * per_slot))
+        per_slot = need * n_devices / (2 * trainer.n_seeds * trainer.derived.buffer_capacity)
+        fits = int(0.8 * have * n_devices / (2 * trainer.n_seeds * per_slot))
         raise ConfigError(
-            f"replay buffers need {need / 2**30:.1f} GiB ({trainer.n_seeds} seeds x 2 buffers x "
+            f"replay buffers need {need / 2**30:.1f} GiB per device ({trainer.n_seeds} seeds x 2 buffers x "
             f"{trainer.derived.buffer_capacity:,} transitions) but {device.platform} has "
             f"{have / 2**30:.1f} GiB free; use fewer seeds or --set buffer.capacity={fits:,}".replace(",", "")
         )
@@ -85,7 +85,7 @@ class MetricLog:
         self.counts: dict[str, np.ndarray] = {}
 
     def add(self, reduced: dict) -> None:
-        for k, (s, c) in jax.device_get(reduced).items():
+        for k, (s, c) in sharding.to_host(reduced).items():
             self.sums[k] = self.sums.get(k, 0.0) + s
             self.counts[k] = self.counts.get(k, 0.0) + c
 
@@ -167,7 +167,10 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
     """Train ``cfg`` and write the run directory; with ``resume``, continue from its latest checkpoint."""
     trainer = Trainer(cfg)
     device = jax.devices()[0]
-    check_memory(trainer, device)
+    n_devices = sharding.device_count_for(trainer.n_seeds, cfg.devices)
+    mesh = sharding.seed_mesh(n_devices)
+    check_memory(trainer, device, n_devices)
+    primary = jax.process_index() == 0  # the one process that writes logs (multi-host runs)
     if cfg.steps % cfg.chunk_steps:
         raise ConfigError(f"steps ({cfg.steps}) must be a multiple of chunk_steps ({cfg.chunk_steps})")
 
@@ -193,6 +196,7 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
         "env": trainer.env.describe(),
         "versions": versions(),
         "device": str(device),
+        "devices": n_devices,
         "command": " ".join(sys.argv),
     }
     (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
@@ -208,12 +212,18 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
         state, metrics = jax.vmap(trainer.chunk)(state)
         return state, reduce_chunk(metrics)
 
-    run_chunk = jax.jit(run, donate_argnums=0)
-    evaluate = jax.jit(jax.vmap(trainer.evaluate))
-    score_grid = jax.jit(jax.vmap(trainer.curriculum_grid, (0, None, 0)))
+    run_chunk = jax.jit(sharding.per_device(run, mesh), donate_argnums=0)
+    evaluate = jax.jit(sharding.per_device(jax.vmap(trainer.evaluate), mesh))
+    score_grid = jax.jit(
+        sharding.per_device(
+            jax.vmap(trainer.curriculum_grid, (0, None, 0)),
+            mesh,
+            in_specs=(sharding.SEEDS, sharding.REPLICATED, sharding.SEEDS),
+        )
+    )
 
     log = MetricLog(metrics_path)
-    state = trainer.init_all()
+    state = trainer.init_all(mesh)
     last_checkpoint = 0
     if resume:
         saved = checkpoint_lib.read_meta(mngr, start_step)
@@ -250,11 +260,12 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
         nonlocal last_time, last_step
         step_key = jax.random.fold_in(eval_base, step)
         keys = jax.vmap(lambda i: jax.random.fold_in(step_key, i))(seed_index)
-        result = jax.device_get(evaluate(state, keys))
-        probs = np.asarray(score_grid(state, probe, keys))
-        np.save(grid_dir / f"step_{step:010d}.npy", probs.astype(np.float16))
-        counters = jax.device_get(state.counters)
-        lambdas = jax.device_get((state.curriculum.lambda1, state.curriculum.lambda2))
+        result = sharding.to_host(evaluate(state, keys))
+        probs = np.asarray(sharding.to_host(score_grid(state, probe, keys)))
+        counters = sharding.to_host(state.counters)
+        lambdas = sharding.to_host((state.curriculum.lambda1, state.curriculum.lambda2))
+        if primary:
+            np.save(grid_dir / f"step_{step:010d}.npy", probs.astype(np.float16))
         train_means = log.means()
         now = time.time()
         sps = (step - last_step) * n / max(now - last_time, 1e-9)
@@ -283,8 +294,9 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
             row.update({k: _clean(v[i]) for k, v in result.items()})
             row.update({k: _clean(v[i]) for k, v in train_means.items()})
             rows.append(row)
-        log.write(rows)
-        board.write(rows, step)
+        if primary:
+            log.write(rows)
+            board.write(rows, step)
         bar.set_postfix(
             sps=f"{sps:,.0f}",
             SR=f"{np.mean(result['eval/success_rate']):.2f}",

@@ -20,6 +20,7 @@ from arl_jax.discriminator import Discriminator, DiscriminatorState
 from arl_jax.evaluate import evaluate_policy
 from arl_jax.rnd import RND, RNDState
 from arl_jax.sac import SAC, SACState, Transition
+from arl_jax.sharding import seed_sharding
 
 RESET, FORWARD = 0, 1
 
@@ -123,9 +124,12 @@ class Trainer:
         lambda2 = [_nan_if_none(g[1]) for g in self.groups for _ in range(self.cfg.seeds)]
         return jnp.asarray(lambda1, jnp.float32), jnp.asarray(lambda2, jnp.float32)
 
-    def init_all(self) -> TrainState:
-        """Seed-stacked TrainState of the whole program."""
-        return jax.jit(jax.vmap(self.init))(self.seed_keys(), *self.seed_lambdas())
+    def init_all(self, mesh: jax.sharding.Mesh | None = None) -> TrainState:
+        """Seed-stacked TrainState of the whole program; with ``mesh``, built sharded along its
+        seed axis (each device allocates only its own seeds' buffers)."""
+        out_shardings = None if mesh is None else seed_sharding(mesh)
+        init = jax.jit(jax.vmap(self.init), out_shardings=out_shardings)
+        return init(self.seed_keys(), *self.seed_lambdas())
 
     def init(self, key: jax.Array, lambda1=None, lambda2=None) -> TrainState:
         """A fresh TrainState for one seed."""

@@ -1,0 +1,90 @@
+"""Seeds spread over devices with JAX's own sharding: a one-axis ``seed`` mesh.
+
+Seeds are independent, so each device runs the vmapped step on its own slice of the seed axis
+(``shard_map``) and nothing but logged metrics ever leaves a device. Every leaf of the
+TrainState, and of every per-seed output, is sharded along its leading (seed) axis.
+
+Across hosts, :func:`initialize_distributed` calls ``jax.distributed.initialize`` first; the
+mesh then spans every host's devices, and only process 0 writes logs and checkpoints metadata.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+SEED_AXIS = "seed"
+SEEDS = PartitionSpec(SEED_AXIS)
+REPLICATED = PartitionSpec()
+
+
+class ShardingError(ValueError):
+    """Seeds and devices that cannot be matched."""
+
+
+def device_count_for(n_seeds: int, requested: int | None = None, available: int | None = None) -> int:
+    """How many devices the seeds are spread over: ``requested`` (which must divide the seeds and
+    exist), else the most of the available devices that divide the seed count evenly."""
+    available = jax.device_count() if available is None else available
+    if requested is not None:
+        if not 1 <= requested <= available:
+            raise ShardingError(f"devices={requested}, but {available} device(s) are visible")
+        if n_seeds % requested:
+            raise ShardingError(
+                f"{n_seeds} seeds do not divide over {requested} devices; use a multiple of {requested} "
+                f"seeds or another device count"
+            )
+        return requested
+    count = max(d for d in range(1, available + 1) if n_seeds % d == 0)
+    if count < available:
+        print(
+            f"note: {n_seeds} seeds use {count} of {available} devices (seeds must divide evenly; "
+            f"a multiple of {available} seeds uses them all)",
+            file=sys.stderr,
+        )
+    return count
+
+
+def seed_mesh(n_devices: int) -> Mesh:
+    """A mesh of the first ``n_devices`` devices along the seed axis."""
+    return Mesh(np.asarray(jax.devices()[:n_devices]), (SEED_AXIS,))
+
+
+def seed_sharding(mesh: Mesh) -> NamedSharding:
+    return NamedSharding(mesh, SEEDS)
+
+
+def per_device(fn, mesh: Mesh, in_specs=SEEDS, out_specs=SEEDS):
+    """``fn`` (already vmapped over seeds) run by each device on its own seeds. Replication checks
+    are off: MJX's solver loop trips them, and every output is per seed, so there is nothing to check."""
+    return jax.shard_map(fn, mesh=mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)
+
+
+def initialize_distributed(
+    coordinator: str | None = None, num_processes: int | None = None, process_id: int | None = None
+) -> bool:
+    """``jax.distributed.initialize`` for a multi-host run, from arguments or the environment
+    (``ARL_COORDINATOR``, ``ARL_NUM_PROCESSES``, ``ARL_PROCESS_ID``). Returns False (and does
+    nothing) when no coordinator is given: a single-host run."""
+    coordinator = coordinator or os.environ.get("ARL_COORDINATOR")
+    if not coordinator:
+        return False
+    num_processes = num_processes if num_processes is not None else int(os.environ["ARL_NUM_PROCESSES"])
+    process_id = process_id if process_id is not None else int(os.environ["ARL_PROCESS_ID"])
+    jax.distributed.initialize(
+        coordinator_address=coordinator, num_processes=num_processes, process_id=process_id
+    )
+    return True
+
+
+def to_host(tree):
+    """Every array of ``tree`` as numpy on this host, gathered across devices (and processes)."""
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        return multihost_utils.process_allgather(tree, tiled=True)
+    return jax.device_get(tree)

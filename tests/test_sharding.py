@@ -1,0 +1,82 @@
+"""Seeds sharded over devices: 4 fake CPU devices give the same results as one, and resume on one."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from arl_jax import sharding, train
+
+TINY = ["--config", "tiny", "--seeds", "4", "--no-progress"]
+
+
+def rows(path):
+    out = []
+    for line in path.read_text().splitlines():
+        row = json.loads(line)
+        row.pop("time"), row.pop("seed_steps_per_second")
+        out.append(row)
+    return out
+
+
+def assert_rows_close(a, b):
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert x.keys() == y.keys()
+        for k in x:
+            if isinstance(x[k], float) and isinstance(y[k], float):
+                np.testing.assert_allclose(x[k], y[k], rtol=1e-4, atol=1e-6, err_msg=k)
+            else:
+                assert x[k] == y[k], k
+
+
+def test_device_count_divides_the_seeds(capsys):
+    assert sharding.device_count_for(16, None, available=4) == 4
+    assert sharding.device_count_for(10, None, available=4) == 2
+    assert "10 seeds use 2 of 4 devices" in capsys.readouterr().err
+    assert sharding.device_count_for(7, None, available=4) == 1
+    assert sharding.device_count_for(12, 3, available=4) == 3
+    with pytest.raises(sharding.ShardingError, match="10 seeds do not divide over 4 devices"):
+        sharding.device_count_for(10, 4, available=4)
+    with pytest.raises(sharding.ShardingError, match="2 device"):
+        sharding.device_count_for(8, 4, available=2)
+
+
+def test_no_coordinator_means_single_host(monkeypatch):
+    monkeypatch.delenv("ARL_COORDINATOR", raising=False)
+    assert sharding.initialize_distributed() is False
+
+
+def test_four_devices_equal_one_and_resume_on_one(tmp_path):
+    four = tmp_path / "four"
+    # 4 seeds on 4 fake CPU devices, in a process that sees 4 devices; jax.distributed's
+    # single-process path runs first, as a multi-host launch would.
+    script = textwrap.dedent(
+        f"""
+        import jax, socket
+        from arl_jax import sharding, train
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0)); port = s.getsockname()[1]
+        assert sharding.initialize_distributed(f"127.0.0.1:{{port}}", 1, 0)
+        assert jax.device_count() == 4 and jax.process_count() == 1
+        assert train.main({TINY + ["--out", str(four)]!r}) == 0
+        """
+    )
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads((four / "config.json").read_text())["devices"] == 4
+
+    # The checkpoint written on 4 devices at step 200 resumes here, on one device, and steps
+    # 200-400 computed on one device equal those computed on four. CPU thread pools differ
+    # between the two processes, so floats agree to rounding, counts exactly.
+    resumed = tmp_path / "resumed"
+    shutil.copytree(four, resumed)
+    shutil.rmtree(resumed / "checkpoints" / "400")
+    assert train.main(["--resume", str(resumed), "--no-progress"]) == 0
+    assert_rows_close(rows(resumed / "metrics.jsonl"), rows(four / "metrics.jsonl"))
