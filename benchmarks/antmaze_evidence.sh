@@ -7,8 +7,8 @@ set -uo pipefail
 out=${1:?out dir}; limit=${2:?time limit in seconds}
 export PYTHONUNBUFFERED=1
 mkdir -p "$out"
-python benchmarks/env_step.py --env antmaze_4way --batch 1,10,100,1000 --steps 200 > "$out/env_step.txt" 2>&1
-python benchmarks/throughput.py --env antmaze_4way --seeds 1,10 --chunk 200 --repeats 3 \
+python benchmarks/env_step.py --env antmaze_4way --batch 1,10,1000 --steps 200 > "$out/env_step.txt" 2>&1
+python benchmarks/throughput.py --env antmaze_4way --seeds 10 --chunk 200 --repeats 3 \
   --capacity 1000000 > "$out/throughput.txt" 2>&1
 tail -n 6 "$out/env_step.txt" "$out/throughput.txt"
 XLA_PYTHON_CLIENT_PREALLOCATE=false timeout -s INT "$limit" python -m arl_jax.train --env antmaze_4way \
