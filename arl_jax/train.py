@@ -70,6 +70,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue RUN_DIR from its latest checkpoint (its config; --steps, --set may extend it)",
     )
     p.add_argument("--out", help="run directory (default: runs/<env>-<method>-<time>)")
+    p.add_argument(
+        "--coordinator",
+        metavar="HOST:PORT",
+        help="multi-host run: address of process 0 for jax.distributed (or ARL_COORDINATOR); "
+        "start the same command on every host with its --process-id",
+    )
+    p.add_argument("--num-processes", type=int, help="multi-host run: number of processes (hosts)")
+    p.add_argument("--process-id", type=int, help="multi-host run: this process's index, 0 first")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
@@ -108,6 +116,9 @@ def main(argv: list[str] | None = None) -> int:
             cfg = config_lib.load(args.config, overrides, **flags)
             out = args.out or Path("runs") / f"{cfg.env}-{cfg.method}-{time.strftime('%Y%m%d-%H%M%S')}"
         from arl_jax.runner import train  # imports jax; after argument errors are reported
+        from arl_jax.sharding import initialize_distributed
+
+        initialize_distributed(args.coordinator, args.num_processes, args.process_id)
 
         run_dir = train(cfg, out, progress=not args.no_progress, resume=bool(args.resume))
     except (config_lib.ConfigError, ValueError) as e:
