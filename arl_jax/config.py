@@ -146,6 +146,10 @@ class Config:
     """Env steps between evaluations (and metric rows)."""
     eval_episodes: int = 100
     """Episodes from uniform valid initial states per evaluation and seed."""
+    stack_roles: bool = True
+    """Each step, one SAC update of the role that acted (selected per seed) instead of updating both
+    roles and discarding one: the same result for half the SAC work. Needs equal network sizes and
+    Adam betas for both roles (otherwise both are updated)."""
     forward: SACConfig = SACConfig(learning_rate=1e-4, entropy_backup=False)
     """Forward policy (sparse task reward)."""
     reset: SACConfig = SACConfig(learning_rate=3e-5)

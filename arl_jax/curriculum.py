@@ -54,6 +54,7 @@ class Rule:
     reset_reward: str = "rnd"  # "rnd" or "initial_region"
     manual_reset_to: str = "initial"  # "initial" or "valid"
     has_reset_phase: bool = True
+    uses_reset_q: bool = False  # abort_forward reads Q_reset(s, a) (computed only if so)
 
     def reset_phase_limit(self, reset_steps: int, lnt_attempts: int) -> int:
         """The most steps one reset phase may take."""
@@ -99,6 +100,7 @@ class Episodic(Rule):
 @dataclasses.dataclass(frozen=True)
 class LNT(Rule):
     reset_reward: str = "initial_region"
+    uses_reset_q: bool = True
 
     def reset_phase_limit(self, reset_steps: int, lnt_attempts: int) -> int:
         return reset_steps * lnt_attempts

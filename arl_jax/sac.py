@@ -23,6 +23,18 @@ class Transition:
 
 
 @struct.dataclass
+class SACHyper:
+    """The hyperparameters an update reads, as arrays: one compiled update serves either role
+    (the trainer selects the acting role's per seed)."""
+
+    learning_rate: jax.Array
+    alpha: jax.Array
+    discount: jax.Array
+    tau: jax.Array
+    entropy_backup: jax.Array  # 1.0: entropy bonus in the critic's target, 0.0: none
+
+
+@struct.dataclass
 class SACState:
     actor_params: dict
     critic_params: dict
@@ -40,7 +52,18 @@ class SAC:
         self.action_size = action_size
         self.actor = Actor(cfg.hidden_sizes, action_size)
         self.critic = TwinCritic(cfg.hidden_sizes)
-        self.optimizer = optax.adam(cfg.learning_rate, b1=cfg.adam_b1, b2=cfg.adam_b2)
+        # Adam's moments here; the learning rate is applied in update, so it may be a traced value.
+        self.optimizer = optax.scale_by_adam(b1=cfg.adam_b1, b2=cfg.adam_b2)
+
+    def hyper(self) -> SACHyper:
+        cfg = self.cfg
+        return SACHyper(
+            learning_rate=jnp.float32(cfg.learning_rate),
+            alpha=jnp.float32(cfg.alpha),
+            discount=jnp.float32(cfg.discount),
+            tau=jnp.float32(cfg.tau),
+            entropy_backup=jnp.float32(cfg.entropy_backup),
+        )
 
     def init(self, key: jax.Array) -> SACState:
         key_actor, key_critic = jax.random.split(key)
@@ -68,17 +91,22 @@ class SAC:
         """The smaller of the twin critics' values."""
         return jnp.min(self.critic.apply(critic_params, obs, action), axis=0)
 
-    def update(self, state: SACState, batch: Transition, key: jax.Array):
-        """One gradient step of critics then actor, then the Polyak target update."""
-        cfg = self.cfg
+    def update(self, state: SACState, batch: Transition, key: jax.Array, hyper: SACHyper | None = None):
+        """One gradient step of critics then actor, then the Polyak target update, with ``hyper``
+        (default: this learner's config)."""
+        hp = self.hyper() if hyper is None else hyper
+
+        def step(params, grads, opt_state):
+            direction, opt_state = self.optimizer.update(grads, opt_state)
+            return jax.tree.map(lambda p, d: p - hp.learning_rate * d, params, direction), opt_state
+
         key_next, key_pi = jax.random.split(key)
 
         mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
         next_action, next_logp = sample_tanh_gaussian(mean, log_std, key_next)
         next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
-        if cfg.entropy_backup:
-            next_q = next_q - cfg.alpha * next_logp
-        target = batch.reward + cfg.discount * (1.0 - batch.terminal) * next_q
+        next_q = next_q - hp.entropy_backup * hp.alpha * next_logp
+        target = batch.reward + hp.discount * (1.0 - batch.terminal) * next_q
         target = jax.lax.stop_gradient(target)
 
         def critic_loss_fn(params):
@@ -86,20 +114,18 @@ class SAC:
             return 0.5 * jnp.mean(jnp.sum((q - target) ** 2, axis=0)), q
 
         (critic_loss, q), critic_grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(state.critic_params)
-        updates, critic_opt_state = self.optimizer.update(critic_grads, state.critic_opt_state)
-        critic_params = optax.apply_updates(state.critic_params, updates)
+        critic_params, critic_opt_state = step(state.critic_params, critic_grads, state.critic_opt_state)
 
         def actor_loss_fn(params):
             mean, log_std = self.actor.apply(params, batch.obs)
             action, logp = sample_tanh_gaussian(mean, log_std, key_pi)
             q_pi = self.q_value(critic_params, batch.obs, action)
-            return jnp.mean(cfg.alpha * logp - q_pi), logp
+            return jnp.mean(hp.alpha * logp - q_pi), logp
 
         (actor_loss, logp), actor_grads = jax.value_and_grad(actor_loss_fn, has_aux=True)(state.actor_params)
-        updates, actor_opt_state = self.optimizer.update(actor_grads, state.actor_opt_state)
-        actor_params = optax.apply_updates(state.actor_params, updates)
+        actor_params, actor_opt_state = step(state.actor_params, actor_grads, state.actor_opt_state)
 
-        target_critic_params = optax.incremental_update(critic_params, state.target_critic_params, cfg.tau)
+        target_critic_params = optax.incremental_update(critic_params, state.target_critic_params, hp.tau)
         new_state = SACState(
             actor_params=actor_params,
             critic_params=critic_params,

@@ -89,6 +89,12 @@ class Trainer:
         self.reset_sac = SAC(obs_size, act_size, cfg.reset)
         self.rnd = RND(obs_size, cfg.rnd)
         self.disc = Discriminator(obs_size, act_size, cfg.disc)
+        # Both roles' learners have the same shapes and Adam settings, so one update serves both.
+        self.stack_roles = cfg.stack_roles and (
+            cfg.forward.hidden_sizes,
+            cfg.forward.adam_b1,
+            cfg.forward.adam_b2,
+        ) == (cfg.reset.hidden_sizes, cfg.reset.adam_b1, cfg.reset.adam_b2)
         self.max_reset_steps = self.rule.reset_phase_limit(self.derived.reset_steps, cfg.lnt.attempts)
         if cfg.lnt.q_min is not None:
             self.q_min = cfg.lnt.q_min
@@ -193,7 +199,11 @@ class Trainer:
             lambda2=cur.lambda2,
             reset_steps=cur.phase_steps,
             in_initial_region=env.in_initial_region(state.env),
-            reset_q=self.reset_sac.q_value(state.reset.critic_params, obs, forward_action),
+            reset_q=(
+                self.reset_sac.q_value(state.reset.critic_params, obs, forward_action)
+                if rule.uses_reset_q
+                else jnp.float32(0.0)
+            ),
             q_min=jnp.float32(self.q_min),
             max_reset_steps=self.max_reset_steps,
         )
@@ -275,7 +285,7 @@ class Trainer:
         update_reset = learning & ~forward_now & (reset_buffer.size >= cfg.batch_size)
 
         forward_batch, labels = buffer_lib.sample(forward_buffer, k_forward_batch, cfg.batch_size)
-        new_forward, forward_metrics = self.forward_sac.update(state.forward, forward_batch, k_forward_update)
+        reset_batch, _ = buffer_lib.sample(reset_buffer, k_reset_batch, cfg.batch_size)
         new_disc, disc_metrics = self.disc.update(
             state.disc,
             forward_batch.obs,
@@ -283,8 +293,22 @@ class Trainer:
             jnp.maximum(labels, 0.0),
             (labels != buffer_lib.UNLABELLED).astype(jnp.float32),
         )
-        reset_batch, _ = buffer_lib.sample(reset_buffer, k_reset_batch, cfg.batch_size)
-        new_reset, reset_metrics = self.reset_sac.update(state.reset, reset_batch, k_reset_update)
+        if self.stack_roles:
+            # One SAC update, of the role that acted (picked per seed), instead of both.
+            role = _select(forward_now, state.forward, state.reset)
+            new_role, role_metrics = self.forward_sac.update(
+                role,
+                _select(forward_now, forward_batch, reset_batch),
+                jnp.where(forward_now, k_forward_update, k_reset_update),
+                _select(forward_now, self.forward_sac.hyper(), self.reset_sac.hyper()),
+            )
+            new_forward, forward_metrics = new_role, role_metrics
+            new_reset, reset_metrics = new_role, role_metrics
+        else:
+            new_forward, forward_metrics = self.forward_sac.update(
+                state.forward, forward_batch, k_forward_update
+            )
+            new_reset, reset_metrics = self.reset_sac.update(state.reset, reset_batch, k_reset_update)
         new_rnd, rnd_metrics = self.rnd.update(rnd_state, reset_batch.next_obs)
 
         new_state = TrainState(

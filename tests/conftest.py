@@ -3,6 +3,9 @@ import tempfile
 
 # Tests run on the CPU.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# Some test modules import mujoco before envs does: pick the headless GL backend envs would pick.
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 import jax  # noqa: E402
 

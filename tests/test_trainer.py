@@ -125,3 +125,17 @@ def test_buffers_that_cannot_fit_fail_with_a_clear_message():
     assert trainer.derived.buffer_capacity == 5_000_000
     with pytest.raises(config_lib.ConfigError, match=r"GiB.*buffer\.capacity="):
         check_memory(trainer, jax.devices()[0])
+
+
+def test_stacked_roles_equal_updating_both_and_masking():
+    stacked = Trainer(config_lib.load("tiny"))
+    both = Trainer(config_lib.load("tiny", ["stack_roles=false"]))
+    assert stacked.stack_roles and not both.stack_roles
+    init = stacked.init_all()
+    a, _ = jax.jit(jax.vmap(stacked.chunk))(init)
+    b, _ = jax.jit(jax.vmap(both.chunk))(init)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-4, atol=1e-5)
+    assert int(a.counters.env_steps[0]) == 100 and float(jnp.mean(a.counters.reset_steps)) > 0
+    # Different sizes per role: both are updated.
+    assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).stack_roles
