@@ -166,8 +166,9 @@ def plot_curriculum(run_dir: Path, meta: dict, path: Path, panels: int = 4) -> b
                 cmap=matplotlib.colors.ListedColormap(["white"]),
             )
         ax.set_title(f"step {int(file.stem.split('_')[1]):,}")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
+        ax.set_xlabel(str(grid["x_label"]) if "x_label" in grid else "x (m)")
+        ax.set_ylabel(str(grid["y_label"]) if "y_label" in grid else "y (m)")
+        ax.set_aspect("auto")
     band = "no band (none)" if lambda1 is None else f"whitened: allowed band {lambda1} <= C <= {lambda2}"
     fig.suptitle(
         f"{meta['config']['env']} ({meta['config']['method']}): C(s, a), a ~ pi_r, mean over {seeds} "

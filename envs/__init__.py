@@ -16,6 +16,7 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
 
 from envs.antmaze import AntMaze
 from envs.base import Env, EnvState
+from envs.dclaw import DClawPose, DClawTurn
 from envs.maze2d import Maze2d
 
 _REGISTRY: dict[str, Callable[[], Env]] = {
@@ -23,6 +24,8 @@ _REGISTRY: dict[str, Callable[[], Env]] = {
     "maze2d_2way": lambda: Maze2d("2way"),
     "maze2d_4way": lambda: Maze2d("4way"),
     "antmaze_4way": lambda: AntMaze("4way"),
+    "dclaw_pose": DClawPose,
+    "dclaw_turn": DClawTurn,
 }
 
 

@@ -1,0 +1,116 @@
+"""D'Claw: contract, holding the reset pose, the rate limit, a scripted valve turn, long random runs."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs.dclaw import HIGH, LOW, MAX_JOINT_SPEED, RESET_POSE, SPLAY_POSE
+
+POSE = envs.make("dclaw_pose")
+TURN = envs.make("dclaw_turn")
+
+
+def action_for(pose):
+    """The normalised action whose target is ``pose``."""
+    return jnp.asarray(2.0 * (np.asarray(pose) - LOW) / (HIGH - LOW) - 1.0)
+
+
+def run(env, state, actions):
+    """Step through ``actions`` ``[T, 9]``; observations ``[T, obs]`` and joint targets ``[T, 9]``."""
+
+    def body(s, a):
+        s = env.step(s, a)
+        return s, (s.obs, s.data.ctrl[:9], s.data.qpos)
+
+    return jax.lax.scan(body, state, actions)
+
+
+run_pose = jax.jit(lambda s, a: run(POSE, s, a))
+run_turn = jax.jit(lambda s, a: run(TURN, s, a))
+
+
+@pytest.mark.parametrize(
+    "env, sizes", [(POSE, (27, 9, 80, 0.05)), (TURN, (21, 9, 40, 0.1))], ids=["pose", "turn"]
+)
+def test_contract(env, sizes):
+    assert (env.observation_size, env.action_size, env.max_episode_steps) == sizes[:3]
+    assert env.dt == pytest.approx(sizes[3])
+    state = env.reset(jax.random.PRNGKey(0))
+    assert state.obs.shape == (env.observation_size,)
+    np.testing.assert_allclose(state.obs[:9], RESET_POSE, atol=1e-6)
+    valid = jax.vmap(env.sample_valid_state)(jax.random.split(jax.random.PRNGKey(1), 500))
+    assert valid.obs.shape == (500, env.observation_size) and bool(jnp.all(jax.vmap(env.is_finite)(valid)))
+    assert not bool(env.success(state)) and bool(env.in_initial_region(state))
+
+
+def test_pose_valid_states_and_success():
+    valid = jax.vmap(POSE.sample_valid_state)(jax.random.split(jax.random.PRNGKey(2), 2000))
+    q = np.asarray(valid.obs[:, :9])
+    assert (q >= LOW - 1e-6).all() and (q <= HIGH + 1e-6).all()
+    assert (q[:, 1::3] <= 0).all() and q[:, 1::3].min() < -0.9  # middle joints bend outward only
+    assert q[:, 0::3].min() < -0.4 and q[:, 2::3].max() > 1.4  # the whole range is used
+    target = POSE.claw_state(jnp.asarray(SPLAY_POSE))
+    near = POSE.claw_state(jnp.asarray(SPLAY_POSE) + math.radians(9))
+    far = POSE.claw_state(jnp.asarray(SPLAY_POSE) + math.radians(11))
+    assert bool(POSE.success(target)) and bool(POSE.success(near)) and not bool(POSE.success(far))
+    np.testing.assert_allclose(target.obs[18:], 0.0, atol=1e-6)  # the position error
+
+
+def test_claw_holds_its_reset_pose_and_the_rate_limit_holds():
+    state = POSE.reset(jax.random.PRNGKey(0))
+    hold = jnp.tile(action_for(RESET_POSE), (40, 1))
+    _, (obs, _, _) = run_pose(state, hold)
+    assert np.abs(np.asarray(obs[:, :9]) - RESET_POSE).max() < math.radians(3)  # 2 s of holding
+    np.testing.assert_allclose(obs[-1, 9:18], hold[-1], atol=1e-6)  # the last action is observed
+    # Jump to the far end of every range: targets may move only 2*pi/3 rad/s x 0.05 s per step.
+    _, (obs, targets, _) = run_pose(state, jnp.ones((40, 9)))
+    q_before = np.concatenate([RESET_POSE[None], np.asarray(obs[:-1, :9])])
+    assert (np.abs(np.asarray(targets) - q_before) <= MAX_JOINT_SPEED * POSE.dt + 1e-5).all()
+    assert np.abs(np.asarray(obs[-1, :9]) - HIGH).max() < 0.15  # and it gets there
+
+
+def test_a_scripted_sequence_turns_the_valve():
+    # Each cycle: lift with the fingers swung back, lower them bent inwards (tips near the axis,
+    # among the prongs), sweep them sideways, lift again.
+    lift_back = action_for([-0.45, -math.pi / 3, math.pi / 3] * 3)
+    lower = action_for([-0.45, 0.5, -0.5] * 3)
+    sweep = action_for([0.45, 0.5, -0.5] * 3)
+    lift = action_for([0.45, -math.pi / 3, math.pi / 3] * 3)
+    cycle = jnp.concatenate([jnp.tile(a, (6, 1)) for a in (lift_back, lower, sweep, sweep, lift)])
+    state = TURN.sample_initial_state(jax.random.PRNGKey(0))
+    _, (_, _, qpos) = run_turn(state, jnp.tile(cycle, (3, 1)))  # 90 steps, 9 s
+    turned = float(qpos[-1, 9] - qpos[0, 9])
+    assert turned > math.pi / 2  # fingers and prongs really touch
+    assert bool(TURN.success(TURN.claw_state(jnp.asarray(RESET_POSE), jnp.float32(math.pi - 0.05))))
+
+
+@pytest.mark.parametrize(
+    "env, n, steps",
+    [
+        (POSE, 50, 40),
+        (TURN, 50, 40),
+        pytest.param(POSE, 200, 500, marks=pytest.mark.slow),
+        pytest.param(TURN, 200, 500, marks=pytest.mark.slow),
+    ],
+    ids=["pose-2k", "turn-2k", "pose-100k", "turn-100k"],
+)
+def test_random_actions_stay_finite(env, n, steps):
+    @jax.jit
+    def rollout(key):
+        states = jax.vmap(env.sample_valid_state)(jax.random.split(key, n))
+
+        def body(s, k):
+            a = jax.random.uniform(k, (n, 9), minval=-1, maxval=1)
+            s = jax.vmap(env.step)(s, a)
+            return s, jnp.all(jax.vmap(env.is_finite)(s))
+
+        return jax.lax.scan(body, states, jax.random.split(key, steps))
+
+    final, finite = rollout(jax.random.PRNGKey(3))
+    assert bool(jnp.all(finite)) and np.isfinite(np.asarray(final.obs)).all()
+    q = np.asarray(final.obs[:, :9])
+    assert (q >= LOW - 0.05).all() and (q <= HIGH + 0.05).all()  # joint limits hold
