@@ -7,7 +7,7 @@
 set -uo pipefail
 out=${1:?out dir}; limit=${2:?time limit in seconds}
 export XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1
-if command -v nvidia-cuda-mps-control >/dev/null; then
+if [ -z "${CUDA_MPS_PIPE_DIRECTORY:-}" ] && command -v nvidia-cuda-mps-control >/dev/null; then
   export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps-pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps-log
   mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"
   if nvidia-cuda-mps-control -d && python -c "import jax.numpy as j; j.ones(3).block_until_ready()"; then

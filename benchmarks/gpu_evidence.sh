@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Every GPU figure of this session's issues in one command on one GPU (device time is scarce):
+# throughput benchmarks first, each alone, then all training runs at once for TRAIN_S seconds.
+#   bash benchmarks/gpu_evidence.sh OUT_DIR TRAIN_S
+set -uo pipefail
+out=${1:?out dir}; train_s=${2:?seconds of training}
+export PYTHONUNBUFFERED=1
+mkdir -p "$out"
+{
+  python benchmarks/throughput.py --env maze2d_1way --seeds 10,100 --chunk 500 --repeats 3 --capacity 1000000
+  python benchmarks/throughput.py --env maze2d_1way --seeds 10 --chunk 500 --repeats 3 --capacity 1000000 \
+    --set stack_roles=false
+  python benchmarks/env_step.py --env antmaze_4way --batch 10,1000 --steps 200
+  python benchmarks/throughput.py --env antmaze_4way --seeds 10 --chunk 200 --repeats 3 --capacity 1000000
+  python benchmarks/env_step.py --env dclaw_pose --batch 10 --steps 100
+  python benchmarks/env_step.py --env dclaw_turn --batch 10 --steps 50
+  python benchmarks/throughput.py --env dclaw_pose --seeds 10 --chunk 200 --repeats 3 --capacity 1000000
+} > "$out/benchmarks.txt" 2>&1
+grep -v '^{' "$out/benchmarks.txt"
+export XLA_PYTHON_CLIENT_PREALLOCATE=false
+# The CUDA MPS daemon, where the machine has one, lets the training processes' kernels overlap.
+if command -v nvidia-cuda-mps-control >/dev/null; then
+  export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps-pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps-log
+  mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"
+  if nvidia-cuda-mps-control -d && python -c "import jax.numpy as j; j.ones(3).block_until_ready()"; then
+    echo "MPS: on"
+  else
+    echo quit | nvidia-cuda-mps-control 2>/dev/null; unset CUDA_MPS_PIPE_DIRECTORY; echo "MPS: off"
+  fi
+fi
+sets=(--set checkpoint.buffers=false --set checkpoint.every=100000000)
+for env in antmaze_4way dclaw_pose; do
+  timeout -s INT "$train_s" python -m arl_jax.train --env "$env" --method ours --seeds 10 --steps 1000000 \
+    --set eval_every=$([ "$env" = dclaw_pose ] && echo 4000 || echo 10000) "${sets[@]}" \
+    --out "$out/${env}_ours" --no-progress > "$out/${env}_ours.log" 2>&1 &
+done
+bash benchmarks/maze2d_evidence.sh "$out" "$train_s"
+wait
