@@ -54,6 +54,62 @@ def measure(cfg: config_lib.Config, repeats: int) -> dict:
     }
 
 
+def measure_python_loop(cfg: config_lib.Config, steps: int) -> dict:
+    """The same step written as most RL code runs it: one seed at a time, one jitted call per env
+    step from a Python loop (no vmap over seeds, no scan over steps)."""
+    trainer = Trainer(cfg)
+    step = jax.jit(trainer.step, donate_argnums=0)
+    states = [jax.tree.map(lambda x, i=i: x[i], trainer.init_all()) for i in range(cfg.seeds)]
+    t0 = time.perf_counter()
+    states = [step(s)[0] for s in states]  # compile (once) and warm up
+    jax.block_until_ready(states)
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for i in range(cfg.seeds):
+            states[i], _ = step(states[i])
+    jax.block_until_ready(states)
+    elapsed = time.perf_counter() - t0
+    return {
+        "compile_s": compile_s,
+        "step_ms": 1e3 * elapsed / steps,
+        "seed_steps_per_s": cfg.seeds * steps / elapsed,
+    }
+
+
+def cost(cfg: config_lib.Config) -> dict:
+    """XLA's cost analysis of one env step of all seeds: FLOPs and bytes accessed. One step, not
+    the scanned chunk: the analysis counts a loop's body once, whatever its trip count."""
+    trainer = Trainer(cfg)
+    state = jax.eval_shape(trainer.init_all)
+    compiled = jax.jit(jax.vmap(trainer.step)).lower(state).compile()
+    analysis = compiled.cost_analysis()
+    analysis = analysis[0] if isinstance(analysis, list) else analysis
+    return {
+        "flops_per_step": float(analysis.get("flops", float("nan"))),
+        "bytes_per_step": float(analysis.get("bytes accessed", float("nan"))),
+    }
+
+
+def device_peaks(size: int = 8192, repeats: int = 5) -> dict:
+    """Measured float32 matmul rate and on-device copy bandwidth (the floor's denominators)."""
+    a = jax.random.normal(jax.random.PRNGKey(0), (size, size), jax.numpy.float32)
+    matmul = jax.jit(lambda x: x @ x)
+    copy = jax.jit(lambda x: x * 1.0001)
+    out = {}
+    for name, fn, work in (
+        ("matmul_flops_per_s", matmul, 2 * size**3),
+        ("copy_bytes_per_s", copy, 8 * size**2),
+    ):
+        jax.block_until_ready(fn(a))
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            r = fn(a)
+        jax.block_until_ready(r)
+        out[name] = work * repeats / (time.perf_counter() - t0)
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="maze2d_1way")
@@ -63,9 +119,20 @@ def main(argv=None) -> int:
     p.add_argument("--capacity", type=int, default=200_000, help="buffer capacity per seed and role")
     p.add_argument("--config", help="config file or name in configs/ (default: the paper's sizes)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument(
+        "--python-loop",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="also time the per-seed Python-loop version for STEPS env steps per seed count",
+    )
+    p.add_argument("--floor", action="store_true", help="also report XLA's cost analysis against the device")
     args = p.parse_args(argv)
 
     device = jax.devices()[0]
+    peaks = device_peaks() if args.floor else {}
+    if peaks:
+        print(json.dumps({"benchmark": "device_peaks", "device": device.device_kind, **peaks}), flush=True)
     rows = []
     for n in [int(s) for s in args.seeds.split(",")]:
         cfg = config_lib.load(
@@ -98,12 +165,37 @@ def main(argv=None) -> int:
             "versions": versions(),
             **result,
         }
+        if args.python_loop:
+            loop = measure_python_loop(cfg, args.python_loop)
+            row["python_loop"] = loop
+            row["speedup_over_python_loop"] = result["seed_steps_per_s"] / loop["seed_steps_per_s"]
+        if args.floor:
+            work = cost(cfg)
+            floor_s = max(
+                work["flops_per_step"] / peaks["matmul_flops_per_s"],
+                work["bytes_per_step"] / peaks["copy_bytes_per_s"],
+            )
+            row["floor"] = {
+                **work,
+                "floor_ms_per_step": 1e3 * floor_s,
+                "fraction_of_floor": floor_s / (result["step_ms"] / 1e3),
+            }
         rows.append(row)
         print(json.dumps(row), flush=True)
 
     print(f"\n{'seeds':>6} {'compile s':>10} {'ms/step':>9} {'seed-steps/s':>13}   ({device.device_kind})")
     for r in rows:
-        print(f"{r['seeds']:>6} {r['compile_s']:>10.1f} {r['step_ms']:>9.3f} {r['seed_steps_per_s']:>13,.0f}")
+        line = f"{r['seeds']:>6} {r['compile_s']:>10.1f} {r['step_ms']:>9.3f} {r['seed_steps_per_s']:>13,.0f}"
+        if "python_loop" in r:
+            loop, ratio = r["python_loop"]["seed_steps_per_s"], r["speedup_over_python_loop"]
+            line += f"   python loop {loop:,.0f} ({ratio:.1f}x)"
+        if "floor" in r:
+            f = r["floor"]
+            line += (
+                f"   {f['flops_per_step'] / 1e9:.2f} GFLOP, {f['bytes_per_step'] / 1e6:.0f} MB per step;"
+                f" floor {f['floor_ms_per_step']:.3f} ms ({100 * f['fraction_of_floor']:.0f}% of the time)"
+            )
+        print(line)
     return 0
 
 

@@ -1,0 +1,55 @@
+"""Throughput against seed count, one line per env and device, from throughput.py's JSON lines.
+
+python benchmarks/throughput.py --seeds 1,10,100,1000 > tp.jsonl
+python benchmarks/scaling.py tp.jsonl [more.jsonl ...] --out scaling.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("files", nargs="+", help="files of throughput.py output (JSON lines are read)")
+    p.add_argument("--out", default="scaling.png")
+    args = p.parse_args(argv)
+    series = collections.defaultdict(dict)
+    for name in args.files:
+        for line in open(name):
+            if not line.startswith("{"):
+                continue
+            row = json.loads(line)
+            if row.get("benchmark") != "full_training_step":
+                continue
+            series[(row["env"], row["device"])][row["seeds"]] = row["seed_steps_per_s"]
+    if not series:
+        print("no full_training_step rows found", file=sys.stderr)
+        return 1
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for (env, device), points in sorted(series.items()):
+        seeds = sorted(points)
+        ax.plot(seeds, [points[n] for n in seeds], marker="o", label=f"{env}, {device}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("seeds trained in parallel")
+    ax.set_ylabel("seed-steps per second (full training step)")
+    ax.set_title("arl-jax throughput against seed count")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=110)
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
