@@ -7,7 +7,8 @@ out=${1:?out dir}; train_s=${2:?seconds of training}
 export PYTHONUNBUFFERED=1
 mkdir -p "$out"
 {
-  python benchmarks/throughput.py --env maze2d_1way --seeds 10,100 --chunk 500 --repeats 3 --capacity 1000000
+  python benchmarks/throughput.py --env maze2d_1way --seeds 10,100 --chunk 500 --repeats 3 --capacity 1000000 \
+    --python-loop 100 --floor
   python benchmarks/throughput.py --env maze2d_1way --seeds 10 --chunk 500 --repeats 3 --capacity 1000000 \
     --set stack_roles=false
   python benchmarks/env_step.py --env antmaze_4way --batch 10,1000 --steps 200
