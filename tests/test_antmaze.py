@@ -85,8 +85,9 @@ def random_batch_rollout(n, steps):
     assert bool(jnp.all(env.maze.in_free_cell(state.obs[:, :2])))
 
 
+@pytest.mark.slow  # the contract test's 600 random steps cover the default run
 def test_random_actions_stay_finite():
-    random_batch_rollout(n=100, steps=200)  # 20,000 steps in the default run
+    random_batch_rollout(n=100, steps=200)
 
 
 @pytest.mark.slow

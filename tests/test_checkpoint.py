@@ -14,8 +14,8 @@ from arl_jax import config as config_lib
 from arl_jax import evaluate, runner, train
 from arl_jax.trainer import Trainer
 
-# Buffers smaller than the steps, so a shorter first leg allocates what the full run does.
-TINY = ["--config", "tiny", "--set", "buffer.capacity=200", "--no-progress"]
+# The CLI test's program too, so the persistent compilation cache serves both.
+TINY = ["--config", "tiny", "--no-progress"]
 
 
 def rows(path):

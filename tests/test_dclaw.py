@@ -68,6 +68,7 @@ def test_claw_holds_its_reset_pose_and_the_rate_limit_holds():
     np.testing.assert_allclose(obs[-1, 9:18], hold[-1], atol=1e-6)  # the last action is observed
     # Jump to the far end of every range: targets may move only 2*pi/3 rad/s x 0.05 s per step.
     _, (obs, targets, _) = run_pose(state, jnp.ones((40, 9)))
+    assert np.isfinite(np.asarray(obs)).all()
     q_before = np.concatenate([RESET_POSE[None], np.asarray(obs[:-1, :9])])
     assert (np.abs(np.asarray(targets) - q_before) <= MAX_JOINT_SPEED * POSE.dt + 1e-5).all()
     assert np.abs(np.asarray(obs[-1, :9]) - HIGH).max() < 0.15  # and it gets there
@@ -83,6 +84,7 @@ def test_a_scripted_sequence_turns_the_valve():
     cycle = jnp.concatenate([jnp.tile(a, (6, 1)) for a in (lift_back, lower, sweep, sweep, lift)])
     state = TURN.sample_initial_state(jax.random.PRNGKey(0))
     _, (_, _, qpos) = run_turn(state, jnp.tile(cycle, (3, 1)))  # 90 steps, 9 s
+    assert np.isfinite(np.asarray(qpos)).all()
     turned = float(qpos[-1, 9] - qpos[0, 9])
     assert turned > math.pi / 2  # fingers and prongs really touch
     assert bool(TURN.success(TURN.claw_state(jnp.asarray(RESET_POSE), jnp.float32(math.pi - 0.05))))
@@ -91,8 +93,8 @@ def test_a_scripted_sequence_turns_the_valve():
 @pytest.mark.parametrize(
     "env, n, steps",
     [
-        (POSE, 50, 40),
-        (TURN, 50, 40),
+        pytest.param(POSE, 50, 40, marks=pytest.mark.slow),
+        pytest.param(TURN, 50, 40, marks=pytest.mark.slow),
         pytest.param(POSE, 200, 500, marks=pytest.mark.slow),
         pytest.param(TURN, 200, 500, marks=pytest.mark.slow),
     ],
