@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import mujoco
-import numpy as np
 
-from envs.base import Env, EnvState, mjx
-from envs.maze import LAYOUTS, Maze
+from envs.base import EnvState, mjx
+from envs.maze import Maze
+from envs.maze_task import SUCCESS_RADIUS, MazeTask
 
 CELL_SIZE = 4.0
 WALL_HALF_HEIGHT = 1.0  # D4RL: maze_height 0.5 x scaling 4 = 2 m walls
-SUCCESS_RADIUS = 0.5
 CELL_NOISE = 0.25  # metres, per xy coordinate
 JOINT_NOISE = 0.1  # radians per hinge, and per quaternion component before normalising
 STAND_HEIGHT = 0.6  # torso height of a fresh state; it settles onto its legs within a few steps
@@ -115,7 +113,7 @@ def ant_maze_xml(maze: Maze, visuals: bool = False) -> str:
 """
 
 
-class AntMaze(Env):
+class AntMaze(MazeTask):
     """An ant (eight actuated joints) that must reach the goal cell of a maze of 4 m cells.
 
     Observation ``[29]``: qpos[:15] (torso x, y, z in metres, torso orientation quaternion
@@ -150,29 +148,12 @@ class AntMaze(Env):
     max_episode_steps = 2000
     n_substeps = 5
 
+    camera_distance = 2.2
+    camera_elevation = -75.0  # slightly tilted, so the legs show
+    probe_resolution = 0.4
+
     def __init__(self, layout: str):
-        if layout not in LAYOUTS:
-            raise ValueError(f"unknown maze layout {layout!r}; valid: {sorted(LAYOUTS)}")
-        self.name = f"antmaze_{layout}"
-        self.maze = Maze(LAYOUTS[layout], scale=CELL_SIZE)
-        self.xml = ant_maze_xml(self.maze)
-        super().__init__(mujoco.MjModel.from_xml_string(self.xml))
-        self.goal_xy = jnp.asarray(self.maze.goal_xy)
-        self.initial_xy = jnp.asarray(self.maze.cell_xy(*self.maze.farthest_cell))
-
-    def render_model(self) -> mujoco.MjModel:
-        if not hasattr(self, "_render_model"):
-            self._render_model = mujoco.MjModel.from_xml_string(ant_maze_xml(self.maze, visuals=True))
-        return self._render_model
-
-    def render_camera(self) -> mujoco.MjvCamera:
-        """Looking down on the whole maze from above, slightly tilted so the legs show."""
-        (cx, cy), (hx, hy) = self.maze.extent()
-        camera = mujoco.MjvCamera()
-        camera.lookat[:] = (cx, cy, 0.0)
-        camera.distance = 2.2 * max(hx, hy)
-        camera.elevation, camera.azimuth = -75.0, 90.0
-        return camera
+        super().__init__("antmaze", layout, scale=CELL_SIZE, model_xml=ant_maze_xml)
 
     def _observe(self, data: mjx.Data) -> jax.Array:
         return jnp.concatenate([data.qpos[:15], data.qvel[:14]]).astype(jnp.float32)
@@ -180,46 +161,34 @@ class AntMaze(Env):
     def is_finite(self, state: EnvState) -> jax.Array:
         return super().is_finite(state) & jnp.all(jnp.abs(state.data.qvel) <= MAX_SPEED)
 
-    def success(self, state: EnvState) -> jax.Array:
-        return jnp.linalg.norm(state.obs[..., :2] - self.goal_xy, axis=-1) <= SUCCESS_RADIUS
-
-    def in_initial_region(self, state: EnvState) -> jax.Array:
-        return jnp.linalg.norm(state.obs[..., :2] - self.initial_xy, axis=-1) <= SUCCESS_RADIUS
-
     def flipped(self, state: EnvState) -> jax.Array:
-        """True where the torso's up axis points downward (z component of R e_z below 0)."""
+        """True where the torso's up axis points downward: the z component of R e_z,
+        (w^2 + z^2 - x^2 - y^2) / |q|^2, is negative."""
         w, x, y, z = (state.obs[..., 3 + i] for i in range(4))
-        up_z = 1.0 - 2.0 * (x * x + y * y)
-        return up_z / jnp.maximum(w * w + x * x + y * y + z * z, 1e-12) < 0.0
+        return w * w + z * z - x * x - y * y < 0.0
 
     def diagnostics(self, state: EnvState) -> dict[str, jax.Array]:
         return {"flipped": self.flipped(state)}
 
+    def _at(self, xy: jax.Array, quat: jax.Array, joints: jax.Array) -> EnvState:
+        """The ant at rest with its torso at STAND_HEIGHT above ``xy``."""
+        qpos = jnp.concatenate([xy, jnp.array([STAND_HEIGHT]), quat, joints]).astype(jnp.float32)
+        return self.set_state(qpos, jnp.zeros(14, jnp.float32))
+
+    def at_rest(self, xy: jax.Array) -> EnvState:
+        """The ant at rest in its standing pose (no noise) with its torso above ``xy``."""
+        return self._at(xy, jnp.array([1.0, 0.0, 0.0, 0.0]), jnp.asarray(STAND_JOINTS))
+
     def _standing_at(self, xy: jax.Array, key: jax.Array) -> EnvState:
+        """The standing pose above ``xy`` with orientation and joint noise."""
         key_quat, key_joints = jax.random.split(key)
         quat = jnp.array([1.0, 0.0, 0.0, 0.0]) + jax.random.uniform(
             key_quat, (4,), minval=-JOINT_NOISE, maxval=JOINT_NOISE
         )
-        quat = quat / jnp.linalg.norm(quat)
         joints = jnp.asarray(STAND_JOINTS) + jax.random.uniform(
             key_joints, (8,), minval=-JOINT_NOISE, maxval=JOINT_NOISE
         )
-        qpos = jnp.concatenate([xy, jnp.array([STAND_HEIGHT]), quat, joints]).astype(jnp.float32)
-        return self.set_state(qpos, jnp.zeros(14, jnp.float32))
-
-    def standing_state(self, xy: jax.Array) -> EnvState:
-        """The ant at rest in its standing pose (no noise) with its torso above ``xy``."""
-        qpos = jnp.concatenate(
-            [xy, jnp.array([STAND_HEIGHT, 1.0, 0.0, 0.0, 0.0]), jnp.asarray(STAND_JOINTS)]
-        ).astype(jnp.float32)
-        return self.set_state(qpos, jnp.zeros(14, jnp.float32))
-
-    def probe_states(self, resolution: float = 0.4) -> tuple[EnvState, dict]:
-        """The standing ant on a grid over the free cells, and the grid (for curriculum figures)."""
-        xs, ys, free = self.maze.grid(resolution)
-        xx, yy = np.meshgrid(xs, ys)
-        points = jnp.asarray(np.stack([xx[free], yy[free]], axis=-1))
-        return jax.vmap(self.standing_state)(points), {"x": xs, "y": ys, "free": free}
+        return self._at(xy, quat / jnp.linalg.norm(quat), joints)
 
     def sample_valid_state(self, key: jax.Array) -> EnvState:
         key_xy, key_body = jax.random.split(key)

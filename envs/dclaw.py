@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import abc
 import math
 
 import jax
@@ -145,8 +146,9 @@ class _Claw(Env):
     def _observe(self, data: mjx.Data) -> jax.Array:
         return self._observe_with(data, jnp.zeros(self.action_size, jnp.float32))
 
+    @abc.abstractmethod
     def _observe_with(self, data: mjx.Data, last_action: jax.Array) -> jax.Array:
-        raise NotImplementedError
+        """The observation of ``data`` after ``last_action``."""
 
     def claw_state(self, claw_qpos: jax.Array, valve_angle: jax.Array | None = None) -> EnvState:
         """The claw at rest at ``claw_qpos`` (and the valve at ``valve_angle``), targets on the pose."""

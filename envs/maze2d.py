@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import mujoco
-import numpy as np
 
-from envs.base import Env, EnvState, mjx
-from envs.maze import LAYOUTS, Maze
+from envs.base import EnvState, mjx
+from envs.maze import Maze
+from envs.maze_task import SUCCESS_RADIUS, MazeTask
 
 BALL_RADIUS = 0.1
 MAX_SPEED = 5.0
-SUCCESS_RADIUS = 0.5
 CELL_NOISE = 0.1
 
 
@@ -68,7 +66,7 @@ def point_mass_xml(maze: Maze, visuals: bool = False) -> str:
 """
 
 
-class Maze2d(Env):
+class Maze2d(MazeTask):
     """A point mass that must reach the goal cell of a maze.
 
     Observation ``[4]``: (x, y, vx, vy) in metres and m/s; cell (row, col) is
@@ -95,28 +93,7 @@ class Maze2d(Env):
     n_substeps = 1
 
     def __init__(self, layout: str):
-        if layout not in LAYOUTS:
-            raise ValueError(f"unknown maze layout {layout!r}; valid: {sorted(LAYOUTS)}")
-        self.name = f"maze2d_{layout}"
-        self.maze = Maze(LAYOUTS[layout], scale=1.0)
-        self.xml = point_mass_xml(self.maze)
-        super().__init__(mujoco.MjModel.from_xml_string(self.xml))
-        self.goal_xy = jnp.asarray(self.maze.goal_xy)
-        self.initial_xy = jnp.asarray(self.maze.cell_xy(*self.maze.farthest_cell))
-
-    def render_model(self) -> mujoco.MjModel:
-        if not hasattr(self, "_render_model"):
-            self._render_model = mujoco.MjModel.from_xml_string(point_mass_xml(self.maze, visuals=True))
-        return self._render_model
-
-    def render_camera(self) -> mujoco.MjvCamera:
-        """Looking straight down on the whole maze."""
-        (cx, cy), (hx, hy) = self.maze.extent()
-        camera = mujoco.MjvCamera()
-        camera.lookat[:] = (cx, cy, 0.0)
-        camera.distance = 2.0 * max(hx, hy)
-        camera.elevation, camera.azimuth = -90.0, 90.0
-        return camera
+        super().__init__("maze2d", layout, scale=1.0, model_xml=point_mass_xml)
 
     def _post_physics(self, data: mjx.Data) -> mjx.Data:
         return data.replace(qvel=jnp.clip(data.qvel, -MAX_SPEED, MAX_SPEED))
@@ -124,26 +101,13 @@ class Maze2d(Env):
     def _observe(self, data: mjx.Data) -> jax.Array:
         return jnp.concatenate([data.qpos, data.qvel]).astype(jnp.float32)
 
-    def success(self, state: EnvState) -> jax.Array:
-        return jnp.linalg.norm(state.obs[..., :2] - self.goal_xy, axis=-1) <= SUCCESS_RADIUS
-
-    def in_initial_region(self, state: EnvState) -> jax.Array:
-        return jnp.linalg.norm(state.obs[..., :2] - self.initial_xy, axis=-1) <= SUCCESS_RADIUS
-
-    def xy_state(self, xy: jax.Array) -> EnvState:
+    def at_rest(self, xy: jax.Array) -> EnvState:
         """The ball at rest at ``xy``."""
         return self.set_state(xy.astype(jnp.float32), jnp.zeros(2, jnp.float32))
 
-    def probe_states(self, resolution: float = 0.1) -> tuple[EnvState, dict]:
-        """The ball at rest on a grid over the free cells, and the grid (for curriculum figures)."""
-        xs, ys, free = self.maze.grid(resolution)
-        xx, yy = np.meshgrid(xs, ys)
-        points = jnp.asarray(np.stack([xx[free], yy[free]], axis=-1))
-        return jax.vmap(self.xy_state)(points), {"x": xs, "y": ys, "free": free}
-
     def sample_valid_state(self, key: jax.Array) -> EnvState:
-        return self.xy_state(self.maze.sample_free_xy(key, CELL_NOISE))
+        return self.at_rest(self.maze.sample_free_xy(key, CELL_NOISE))
 
     def sample_initial_state(self, key: jax.Array) -> EnvState:
         noise = jax.random.uniform(key, (2,), minval=-CELL_NOISE, maxval=CELL_NOISE)
-        return self.xy_state(self.initial_xy + noise)
+        return self.at_rest(self.initial_xy + noise)

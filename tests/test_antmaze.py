@@ -42,7 +42,7 @@ def test_contract_shapes_and_sizes():
 
 def test_standing_still_under_zero_action():
     env = ENV
-    state = env.standing_state(jnp.asarray(env.maze.cell_xy(1, 1)))
+    state = env.at_rest(jnp.asarray(env.maze.cell_xy(1, 1)))
     _, obs = rollout(state, jnp.zeros((STEPS, 8)))
     xyz = np.asarray(obs[:, :3])
     # Without torque the ankles sag to their 30-degree limits within ~20 s, then nothing moves.
@@ -55,7 +55,7 @@ def test_standing_still_under_zero_action():
 def test_a_wall_stops_a_pushed_ant():
     env = ENV
     # Cell (1, 1) is centred at y = 20; the wall row above it starts at y = 22.
-    state = env.standing_state(jnp.asarray(env.maze.cell_xy(1, 1)))
+    state = env.at_rest(jnp.asarray(env.maze.cell_xy(1, 1)))
     push = jnp.zeros_like(state.data.xfrc_applied).at[1, 1].set(30.0)  # 30 N on the torso, +y
     state = state.replace(data=state.data.replace(xfrc_applied=push))  # persists across steps
     _, obs = rollout(state, random_actions(1))
@@ -97,9 +97,9 @@ def test_random_actions_for_100k_steps_stay_finite():
 
 def test_goal_valid_and_initial_states():
     env = ENV
-    assert bool(env.success(env.standing_state(env.goal_xy)))
-    assert bool(env.success(env.standing_state(env.goal_xy + jnp.array([0.0, 0.45]))))
-    assert not bool(env.success(env.standing_state(env.goal_xy + jnp.array([0.0, 0.6]))))
+    assert bool(env.success(env.at_rest(env.goal_xy)))
+    assert bool(env.success(env.at_rest(env.goal_xy + jnp.array([0.0, 0.45]))))
+    assert not bool(env.success(env.at_rest(env.goal_xy + jnp.array([0.0, 0.6]))))
     states = jax.vmap(env.sample_valid_state)(jax.random.split(jax.random.PRNGKey(4), 2000))
     xy = np.asarray(states.obs[:, :2])
     cells = {env.maze.xy_cell(p) for p in xy}
@@ -118,7 +118,7 @@ def test_mjx_matches_c_mujoco_over_the_first_steps():
     env = ENV
     model = mujoco.MjModel.from_xml_string(env.xml)
     data = mujoco.MjData(model)
-    state = env.standing_state(jnp.asarray(env.maze.cell_xy(1, 1)))
+    state = env.at_rest(jnp.asarray(env.maze.cell_xy(1, 1)))
     data.qpos[:] = np.asarray(state.data.qpos)
     actions = np.asarray(random_actions(2))
     _, obs = rollout(state, jnp.asarray(actions))

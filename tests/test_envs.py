@@ -72,7 +72,7 @@ def wall_distance(maze, xy):
 
 def test_wall_stops_the_ball():
     env = envs.make("maze2d_1way")
-    state = env.xy_state(jnp.array([5.0, 1.0]))  # bottom-right free cell; wall at x >= 5.5
+    state = env.at_rest(jnp.array([5.0, 1.0]))  # bottom-right free cell; wall at x >= 5.5
     step = jax.jit(env.step)
     for _ in range(300):
         state = step(state, jnp.array([1.0, 0.0]))
@@ -83,8 +83,8 @@ def test_wall_stops_the_ball():
 @pytest.mark.parametrize("name", MAZES)
 def test_goal_region_gives_success_and_reward(name):
     env = envs.make(name)
-    goal = env.xy_state(env.goal_xy)
-    near = env.xy_state(env.goal_xy + jnp.array([0.45, 0.0]))
+    goal = env.at_rest(env.goal_xy)
+    near = env.at_rest(env.goal_xy + jnp.array([0.45, 0.0]))
     initial = env.sample_initial_state(jax.random.PRNGKey(0))
     assert bool(env.success(goal)) and bool(env.success(near))
     assert float(env.reward(goal)) == 1.0
@@ -144,7 +144,7 @@ def test_mjx_matches_c_mujoco_with_contacts():
     actions = np.clip(rng.normal(0.5, 0.7, (300, 2)), -1, 1).astype(np.float32)
     start = np.array([5.0, 1.0], np.float32)
     data.qpos[:] = start
-    state = env.xy_state(jnp.asarray(start))
+    state = env.at_rest(jnp.asarray(start))
     step = jax.jit(env.step)
     contacts, worst = 0, 0.0
     for a in actions:

@@ -9,7 +9,7 @@ from arl_jax.trainer import RESET
 
 def test_reset_rl_counts_every_episode_success_included():
     trainer, step, state = make("reset_rl")
-    state = state.replace(env=trainer.env.xy_state(trainer.env.goal_xy))
+    state = state.replace(env=trainer.env.at_rest(trainer.env.goal_xy))
     state, m = run_steps(step, state, 1 + 2 * T_FORWARD)
     assert m["curriculum/forward_fraction"].min() == 1.0  # no reset phase at all
     assert m["curriculum/trial_success"][0] == 1.0  # a success ...
@@ -50,7 +50,7 @@ def test_lnt_aborts_early_without_a_manual_reset():
 def test_lnt_resets_manually_when_the_reset_policy_does_not_return():
     trainer, step, state = make("lnt", "lnt.q_min=-1e9")
     # A forward phase that ended at the goal, far from the initial region.
-    state = state.replace(env=trainer.env.xy_state(trainer.env.goal_xy))
+    state = state.replace(env=trainer.env.at_rest(trainer.env.goal_xy))
     state, m = run_steps(step, state, T_RESET + 1)
     np.testing.assert_array_equal(m["curriculum/forward_fraction"], [0] * T_RESET + [1])
     np.testing.assert_array_equal(m["reset/reward"][:T_RESET], -1)  # not home: in region - 1

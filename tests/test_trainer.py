@@ -62,7 +62,7 @@ def test_in_band_hands_over_at_once(phase_trainer):
 def test_success_ends_the_trial_without_a_manual_reset(phase_trainer):
     trainer, step, state = phase_trainer
     state = with_constant_disc(state, 0.0)
-    state = state.replace(env=trainer.env.xy_state(trainer.env.goal_xy))
+    state = state.replace(env=trainer.env.at_rest(trainer.env.goal_xy))
     state, m = run_steps(step, state, 1)
     assert m["curriculum/trial_success"][0] == 1.0 and m["curriculum/trial_length"][0] == 1
     assert int(state.counters.manual_resets) == 0 and int(state.counters.successes) == 1

@@ -1,0 +1,70 @@
+"""What every maze env shares: an agent that must reach the goal cell of a maze layout.
+
+Subclasses give the MJCF (``model_xml(maze, visuals)``), the agent at rest at a point
+(``at_rest``), the observation (its first two values are the agent's x, y) and their valid and
+initial distributions; this base holds the layout, the goal and initial cells, the success and
+initial-region tests, the probe grid of the curriculum figure and the rendering setup.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from envs.base import Env, EnvState
+from envs.maze import LAYOUTS, Maze
+
+SUCCESS_RADIUS = 0.5  # metres from a cell's centre: the goal region, and LNT's initial region
+
+
+class MazeTask(Env):
+    camera_distance: float = 2.0  # times the maze's larger half-size
+    camera_elevation: float = -90.0  # degrees; -90 looks straight down
+    probe_resolution: float = 0.1  # metres between probe states
+
+    def __init__(self, prefix: str, layout: str, scale: float, model_xml: Callable[..., str]):
+        if layout not in LAYOUTS:
+            raise ValueError(f"unknown maze layout {layout!r}; valid: {sorted(LAYOUTS)}")
+        self.name = f"{prefix}_{layout}"
+        self.maze = Maze(LAYOUTS[layout], scale=scale)
+        self._model_xml = model_xml
+        self.xml = model_xml(self.maze)
+        super().__init__(mujoco.MjModel.from_xml_string(self.xml))
+        self.goal_xy = jnp.asarray(self.maze.goal_xy)
+        self.initial_xy = jnp.asarray(self.maze.cell_xy(*self.maze.farthest_cell))
+
+    @abc.abstractmethod
+    def at_rest(self, xy: jax.Array) -> EnvState:
+        """The agent at rest, without noise, at ``xy``."""
+
+    def success(self, state: EnvState) -> jax.Array:
+        return jnp.linalg.norm(state.obs[..., :2] - self.goal_xy, axis=-1) <= SUCCESS_RADIUS
+
+    def in_initial_region(self, state: EnvState) -> jax.Array:
+        return jnp.linalg.norm(state.obs[..., :2] - self.initial_xy, axis=-1) <= SUCCESS_RADIUS
+
+    def probe_states(self) -> tuple[EnvState, dict]:
+        """The agent at rest on a grid over the free cells, and the grid (for curriculum figures)."""
+        xs, ys, free = self.maze.grid(self.probe_resolution)
+        xx, yy = np.meshgrid(xs, ys)
+        points = jnp.asarray(np.stack([xx[free], yy[free]], axis=-1))
+        return jax.vmap(self.at_rest)(points), {"x": xs, "y": ys, "free": free}
+
+    def render_model(self) -> mujoco.MjModel:
+        if not hasattr(self, "_render_model"):
+            self._render_model = mujoco.MjModel.from_xml_string(self._model_xml(self.maze, visuals=True))
+        return self._render_model
+
+    def render_camera(self) -> mujoco.MjvCamera:
+        """Looking down on the whole maze."""
+        (cx, cy), (hx, hy) = self.maze.extent()
+        camera = mujoco.MjvCamera()
+        camera.lookat[:] = (cx, cy, 0.0)
+        camera.distance = self.camera_distance * max(hx, hy)
+        camera.elevation, camera.azimuth = self.camera_elevation, 90.0
+        return camera
