@@ -19,16 +19,7 @@ mkdir -p "$out"
 } > "$out/benchmarks.txt" 2>&1
 grep -v '^{' "$out/benchmarks.txt"
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
-# The CUDA MPS daemon, where the machine has one, lets the training processes' kernels overlap.
-if command -v nvidia-cuda-mps-control >/dev/null; then
-  export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps-pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps-log
-  mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"
-  if nvidia-cuda-mps-control -d && python -c "import jax.numpy as j; j.ones(3).block_until_ready()"; then
-    echo "MPS: on"
-  else
-    echo quit | nvidia-cuda-mps-control 2>/dev/null; unset CUDA_MPS_PIPE_DIRECTORY; echo "MPS: off"
-  fi
-fi
+source "$(dirname "$0")/start_mps.sh"
 sets=(--set checkpoint.buffers=false --set checkpoint.every=100000000)
 for env in antmaze_4way dclaw_pose; do
   timeout -s INT "$train_s" python -m arl_jax.train --env "$env" --method ours --seeds 10 --steps 1000000 \

@@ -7,15 +7,7 @@
 set -uo pipefail
 out=${1:?out dir}; limit=${2:?time limit in seconds}
 export XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1
-if [ -z "${CUDA_MPS_PIPE_DIRECTORY:-}" ] && command -v nvidia-cuda-mps-control >/dev/null; then
-  export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps-pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps-log
-  mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"
-  if nvidia-cuda-mps-control -d && python -c "import jax.numpy as j; j.ones(3).block_until_ready()"; then
-    echo "MPS: on"
-  else
-    echo quit | nvidia-cuda-mps-control 2>/dev/null; unset CUDA_MPS_PIPE_DIRECTORY; echo "MPS: off"
-  fi
-fi
+source "$(dirname "$0")/start_mps.sh"
 sets=(--set eval_every=10000 --set checkpoint.buffers=false --set checkpoint.every=100000000)
 mkdir -p "$out"
 timeout -s INT "$limit" python -m arl_jax.train --env maze2d_1way --method ours --out "$out/maze2d_1way_ours" \

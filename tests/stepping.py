@@ -1,4 +1,7 @@
-"""Shared by the step tests: a one-seed trainer on the tiny config, stepped one step at a time."""
+"""Shared by the tests: a one-seed trainer on the tiny config stepped one step at a time, and a run
+directory's metric rows."""
+
+import json
 
 import jax
 import numpy as np
@@ -34,3 +37,13 @@ def run_steps(step, state, n):
         state, metrics = step(state)
         history.append(jax.device_get(metrics))
     return state, {k: np.array([h[k] for h in history]) for k in history[0]}
+
+
+def metric_rows(path):
+    """A metrics.jsonl's rows without the fields that depend on wall time."""
+    out = []
+    for line in path.read_text().splitlines():
+        row = json.loads(line)
+        row.pop("time"), row.pop("seed_steps_per_second")
+        out.append(row)
+    return out

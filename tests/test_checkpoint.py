@@ -8,6 +8,7 @@ import signal
 import jax
 import numpy as np
 import pytest
+from stepping import metric_rows
 
 from arl_jax import checkpoint as checkpoint_lib
 from arl_jax import config as config_lib
@@ -16,15 +17,6 @@ from arl_jax.trainer import Trainer
 
 # The CLI test's program too, so the persistent compilation cache serves both.
 TINY = ["--config", "tiny", "--no-progress"]
-
-
-def rows(path):
-    out = []
-    for line in path.read_text().splitlines():
-        row = json.loads(line)
-        row.pop("time"), row.pop("seed_steps_per_second")
-        out.append(row)
-    return out
 
 
 @pytest.mark.slow  # the stop-and-resume test below covers save and restore in the default run
@@ -73,7 +65,7 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     assert checkpoint_lib.manager(part, keep=3).latest_step() == 100
 
     assert train.main(["--resume", str(part), "--no-progress"]) == 0
-    assert rows(part / "metrics.jsonl") == rows(full / "metrics.jsonl")
+    assert metric_rows(part / "metrics.jsonl") == metric_rows(full / "metrics.jsonl")
 
     # The evaluation CLI on that checkpoint, and its one-line errors.
     assert evaluate.main([str(part), "--episodes", "4", "--heatmap", str(tmp_path / "c.png")]) == 0

@@ -10,19 +10,11 @@ import textwrap
 import jax
 import numpy as np
 import pytest
+from stepping import metric_rows
 
 from arl_jax import sharding, train
 
 TINY = ["--config", "tiny", "--seeds", "4", "--no-progress"]
-
-
-def rows(path):
-    out = []
-    for line in path.read_text().splitlines():
-        row = json.loads(line)
-        row.pop("time"), row.pop("seed_steps_per_second")
-        out.append(row)
-    return out
 
 
 def assert_rows_close(a, b):
@@ -85,4 +77,4 @@ def test_four_devices_equal_one_and_resume_on_one(tmp_path):
     shutil.copytree(four, resumed)
     shutil.rmtree(resumed / "checkpoints" / "400")
     assert train.main(["--resume", str(resumed), "--no-progress"]) == 0
-    assert_rows_close(rows(resumed / "metrics.jsonl"), rows(four / "metrics.jsonl"))
+    assert_rows_close(metric_rows(resumed / "metrics.jsonl"), metric_rows(four / "metrics.jsonl"))
