@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Every GPU figure of this session's issues in one command on one GPU (device time is scarce):
 # throughput benchmarks first, each alone, then all training runs at once for TRAIN_S seconds.
-#   bash benchmarks/gpu_evidence.sh OUT_DIR TRAIN_S
+#   bash benchmarks/gpu_evidence.sh OUT_DIR TRAIN_S [all|bench|train]
 set -uo pipefail
-out=${1:?out dir}; train_s=${2:?seconds of training}
+out=${1:?out dir}; train_s=${2:?seconds of training}; part=${3:-all}
 export PYTHONUNBUFFERED=1
 mkdir -p "$out"
+if [ "$part" != train ]; then
 {
   python benchmarks/throughput.py --env maze2d_1way --seeds 10,100 --chunk 500 --repeats 3 --capacity 1000000 \
     --python-loop 100 --floor
@@ -18,6 +19,8 @@ mkdir -p "$out"
   python benchmarks/throughput.py --env dclaw_pose --seeds 10 --chunk 200 --repeats 3 --capacity 1000000
 } > "$out/benchmarks.txt" 2>&1
 grep -v '^{' "$out/benchmarks.txt"
+fi
+[ "$part" = bench ] && exit 0
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 source "$(dirname "$0")/start_mps.sh"
 sets=(--set checkpoint.buffers=false --set checkpoint.every=100000000)
