@@ -9,10 +9,19 @@ import os
 from collections.abc import Callable
 
 # MuJoCo picks its OpenGL backend when first imported. Without a display, render offscreen
-# through EGL (Mesa's software EGL on a CPU machine, the driver's on a GPU one) unless the user
-# chose a backend (MUJOCO_GL=osmesa, glfw, ...).
+# through EGL (Mesa's software EGL on a CPU machine, the driver's on a GPU one), else OSMesa,
+# unless the user chose a backend (MUJOCO_GL=...). A machine with neither (a bare GPU image) must
+# still simulate and train: MuJoCo's EGL import fails outright without libEGL, so leave GL off
+# there; rendering then says why it cannot run.
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-    os.environ["MUJOCO_GL"] = "egl"
+    import ctypes.util
+
+    if ctypes.util.find_library("EGL"):
+        os.environ["MUJOCO_GL"] = "egl"
+    elif ctypes.util.find_library("OSMesa"):
+        os.environ["MUJOCO_GL"] = "osmesa"
+    else:
+        os.environ["MUJOCO_GL"] = "disable"
 
 from envs.antmaze import AntMaze
 from envs.base import Env, EnvState
