@@ -36,6 +36,7 @@ def measure(cfg: config_lib.Config, repeats: int) -> dict:
     t0 = time.perf_counter()
     compiled = run_chunk.lower(state).compile()
     compile_s = time.perf_counter() - t0
+    memory = memory_per_seed(compiled, cfg.seeds)
     state, m = compiled(state)  # first call: allocation and warm-up
     jax.block_until_ready((state, m))
     times = []
@@ -51,7 +52,19 @@ def measure(cfg: config_lib.Config, repeats: int) -> dict:
         "chunk_s_median": median,
         "step_ms": 1e3 * median / cfg.chunk_steps,
         "seed_steps_per_s": cfg.seeds * cfg.chunk_steps / median,
+        **memory,
     }
+
+
+def memory_per_seed(compiled, seeds: int) -> dict:
+    """Device memory of the compiled chunk per seed, from XLA's memory analysis: the state it
+    holds (arguments, donated so reused as outputs) and the scratch it needs while running."""
+    analysis = compiled.memory_analysis()
+    if analysis is None:
+        return {}
+    state = analysis.argument_size_in_bytes
+    temp = analysis.temp_size_in_bytes
+    return {"state_mb_per_seed": state / seeds / 1e6, "temp_mb_per_seed": temp / seeds / 1e6}
 
 
 def measure_python_loop(cfg: config_lib.Config, steps: int) -> dict:
@@ -183,9 +196,16 @@ def main(argv=None) -> int:
         rows.append(row)
         print(json.dumps(row), flush=True)
 
-    print(f"\n{'seeds':>6} {'compile s':>10} {'ms/step':>9} {'seed-steps/s':>13}   ({device.device_kind})")
+    print(
+        f"\n{'seeds':>6} {'compile s':>10} {'ms/step':>9} {'seed-steps/s':>13} {'MB/seed':>8}"
+        f"   ({device.device_kind})"
+    )
     for r in rows:
-        line = f"{r['seeds']:>6} {r['compile_s']:>10.1f} {r['step_ms']:>9.3f} {r['seed_steps_per_s']:>13,.0f}"
+        mb = r.get("state_mb_per_seed", float("nan")) + r.get("temp_mb_per_seed", float("nan"))
+        line = (
+            f"{r['seeds']:>6} {r['compile_s']:>10.1f} {r['step_ms']:>9.3f} {r['seed_steps_per_s']:>13,.0f}"
+            f" {mb:>8.1f}"
+        )
         if "python_loop" in r:
             loop, ratio = r["python_loop"]["seed_steps_per_s"], r["speedup_over_python_loop"]
             line += f"   python loop {loop:,.0f} ({ratio:.1f}x)"
