@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 CURVES = [
-    ("eval/success_rate", "success rate (SR)", "fraction of 100 episodes"),
+    ("eval/success_rate", "success rate (SR)", "fraction of {episodes} uniform starts per seed"),
     ("eval/avg_steps", "average episode steps (AS)", "env steps"),
     ("curriculum/manual_resets", "manual resets (MR)", "cumulative count"),
 ]
@@ -74,6 +74,7 @@ def plot_curves(runs, path: Path) -> None:
     data = series(runs)
     envs = sorted({meta["config"]["env"] for meta, _ in runs})
     seeds = sorted({meta["config"]["seeds"] for meta, _ in runs})
+    episodes = "/".join(map(str, sorted({meta["config"]["eval_episodes"] for meta, _ in runs})))
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     for label, metrics in sorted(data.items()):
         for ax, (key, title, unit) in zip(axes, CURVES, strict=True):
@@ -85,7 +86,7 @@ def plot_curves(runs, path: Path) -> None:
             ax.set_title(title)
             ax.set_xlabel("env steps per seed")
             ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_thousands))
-            ax.set_ylabel(unit)
+            ax.set_ylabel(unit.format(episodes=episodes))
             ax.grid(alpha=0.3)
     axes[0].set_ylim(-0.02, 1.02)
     axes[0].legend(loc="best", fontsize=8)
