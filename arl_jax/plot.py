@@ -168,8 +168,9 @@ def plot_curriculum(run_dir: Path, meta: dict, path: Path, panels: int = 4) -> b
             )
         ax.set_title(f"step {int(file.stem.split('_')[1]):,}")
         ax.set_xlabel(str(grid["x_label"]) if "x_label" in grid else "x (m)")
-        ax.set_ylabel(str(grid["y_label"]) if "y_label" in grid else "y (m)")
         ax.set_aspect("auto")
+    # One y label: the panels share their axes, and a label on each runs into its neighbour's ticks.
+    axes[0][0].set_ylabel(str(grid["y_label"]) if "y_label" in grid else "y (m)")
     band = "no band (none)" if lambda1 is None else f"whitened: allowed band {lambda1} <= C <= {lambda2}"
     fig.suptitle(
         f"{meta['config']['env']} ({meta['config']['method']}): C(s, a), a ~ pi_r, mean over {seeds} "
