@@ -163,3 +163,34 @@ def test_bad_layouts_are_rejected():
         Maze(("###", "#.#", "###"))
     with pytest.raises(ValueError, match="lengths"):
         Maze(("###", "#G", "###"))
+
+
+def test_a_machine_without_opengl_still_simulates_and_rendering_says_why():
+    """A bare GPU image has no libEGL: importing envs must not fail there (MuJoCo's EGL import
+    does), and rendering must fail with an error that says what to install."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import ctypes.util\n"
+        "ctypes.util.find_library = lambda name: None\n"
+        "import os, jax, numpy as np, envs\n"
+        "from envs.render import RenderError, render_frames\n"
+        "assert os.environ['MUJOCO_GL'] == 'disable', os.environ['MUJOCO_GL']\n"
+        "env = envs.make('maze2d_1way')\n"
+        "s = env.step(env.reset(jax.random.PRNGKey(0)), jax.numpy.zeros(2))\n"
+        "assert np.isfinite(np.asarray(s.obs)).all()\n"
+        "try:\n"
+        "    render_frames(env, np.zeros((1, env.render_model().nq)))\n"
+        "except RenderError as e:\n"
+        "    assert 'install EGL' in str(e), e\n"
+        "else:\n"
+        "    raise AssertionError('rendered without OpenGL')\n"
+        "print('ok')\n"
+    )
+    environ = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "PYOPENGL_PLATFORM")}
+    done = subprocess.run(
+        [sys.executable, "-c", script], env=environ, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]
