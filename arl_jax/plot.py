@@ -135,8 +135,14 @@ def write_table(table: list[dict], out: Path) -> None:
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
 
-def plot_curriculum(run_dir: Path, meta: dict, path: Path, panels: int = 4) -> bool:
-    """C over the maze at ``panels`` eval steps, for the run's first range that has a band."""
+def banded_groups(meta: dict) -> list[int]:
+    """The range groups of a run that have a band (all but ``none``; the first group if none has)."""
+    ranges = meta.get("ranges", ["0.3/0.7"])
+    return [i for i, r in enumerate(ranges) if r != "none"] or [0]
+
+
+def plot_curriculum(run_dir: Path, meta: dict, path: Path, group: int = 0, panels: int = 4) -> bool:
+    """C over the maze at ``panels`` eval steps, for the seeds of range ``group``."""
     grid_dir = run_dir / "curriculum_grid"
     files = sorted(grid_dir.glob("step_*.npy"))
     if not (grid_dir / "grid.npz").is_file() or not files:
@@ -146,7 +152,6 @@ def plot_curriculum(run_dir: Path, meta: dict, path: Path, panels: int = 4) -> b
     chosen = [files[int(round(i))] for i in np.linspace(0, len(files) - 1, min(panels, len(files)))]
     seeds = meta["config"]["seeds"]
     ranges = meta.get("ranges", ["0.3/0.7"])
-    group = next((i for i, r in enumerate(ranges) if r != "none"), 0)
     lambda1, lambda2 = (None, None) if ranges[group] == "none" else map(float, ranges[group].split("/"))
     fig, axes = plt.subplots(1, len(chosen), figsize=(4 * len(chosen) + 1, 4), squeeze=False)
     image = None
@@ -207,9 +212,13 @@ def main(argv: list[str] | None = None) -> int:
     write_table(results_table(runs), out)
     made = [out / "curves.png", out / "results.md", out / "results.csv"]
     for run_dir, (meta, _) in zip(args.runs, runs, strict=True):
-        path = out / f"curriculum_{run_dir.name}.png"
-        if plot_curriculum(run_dir, meta, path):
-            made.append(path)
+        ranges = meta.get("ranges", ["0.3/0.7"])
+        for group in banded_groups(meta):
+            # A sweep gets one figure per range, named after it.
+            suffix = f"_{ranges[group].replace('/', '-')}" if len(ranges) > 1 else ""
+            path = out / f"curriculum_{run_dir.name}{suffix}.png"
+            if plot_curriculum(run_dir, meta, path, group):
+                made.append(path)
     print("\n".join(str(m) for m in made))
     return 0
 

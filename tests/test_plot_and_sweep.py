@@ -41,8 +41,10 @@ def test_a_sweep_trains_every_range_side_by_side(swept_run):
 
 def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
     assert plot.main([str(swept_run), "--out", str(tmp_path)]) == 0
-    for name in ("curves.png", "results.md", "results.csv", f"curriculum_{swept_run.name}.png"):
+    for name in ("curves.png", "results.md", "results.csv", f"curriculum_{swept_run.name}_0.3-0.7.png"):
         assert (tmp_path / name).stat().st_size > 1000 or name.endswith((".md", ".csv"))
+    # One curriculum figure per range with a band; none for the "none" range.
+    assert [p.name for p in tmp_path.glob("curriculum_*.png")] == [f"curriculum_{swept_run.name}_0.3-0.7.png"]
     table = (tmp_path / "results.md").read_text()
     assert "ours [none]" in table and "ours [0.3/0.7]" in table and "± " in table
 
