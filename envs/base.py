@@ -51,9 +51,10 @@ class Env(abc.ABC):
     max_episode_steps: int
     n_substeps: int = 1
 
-    def __init__(self, mj_model: mujoco.MjModel):
-        self.mj_model = mj_model
-        self.mjx_model = mjx.put_model(mj_model)
+    def __init__(self, xml: str):
+        self.xml = xml  # kept so tests can load the same model in C MuJoCo
+        self.mj_model = mujoco.MjModel.from_xml_string(xml)
+        self.mjx_model = mjx.put_model(self.mj_model)
         self._data_template = mjx.make_data(self.mjx_model)
 
     @property

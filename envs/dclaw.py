@@ -188,8 +188,7 @@ class DClawPose(_Claw):
     n_substeps = 20
 
     def __init__(self):
-        self.xml = claw_xml(valve=False)
-        super().__init__(mujoco.MjModel.from_xml_string(self.xml))
+        super().__init__(claw_xml(valve=False))
         self.target = jnp.asarray(SPLAY_POSE)
 
     def _observe_with(self, data: mjx.Data, last_action: jax.Array) -> jax.Array:
@@ -252,8 +251,7 @@ class DClawTurn(_Claw):
     n_substeps = 40
 
     def __init__(self):
-        self.xml = claw_xml(valve=True)
-        super().__init__(mujoco.MjModel.from_xml_string(self.xml))
+        super().__init__(claw_xml(valve=True))
 
     def valve_angle(self, state: EnvState) -> jax.Array:
         return jnp.arctan2(state.obs[..., 10], state.obs[..., 9])

@@ -33,8 +33,7 @@ class MazeTask(Env):
         self.name = f"{prefix}_{layout}"
         self.maze = Maze(LAYOUTS[layout], scale=scale)
         self._model_xml = model_xml
-        self.xml = model_xml(self.maze)
-        super().__init__(mujoco.MjModel.from_xml_string(self.xml))
+        super().__init__(model_xml(self.maze))
         self.goal_xy = jnp.asarray(self.maze.goal_xy)
         self.initial_xy = jnp.asarray(self.maze.cell_xy(*self.maze.farthest_cell))
 
