@@ -47,8 +47,13 @@ def load_run(run_dir: Path) -> tuple[dict, list[dict]]:
     return meta, rows
 
 
+def ranges_of(meta: dict) -> list[str]:
+    """A run's success-probability ranges, one per group (runs from before sweeps have one)."""
+    return meta.get("ranges", ["0.3/0.7"])
+
+
 def label_of(meta: dict, row: dict) -> str:
-    ranges = meta.get("ranges", ["0.3/0.7"])
+    ranges = ranges_of(meta)
     method = row.get("method", meta["config"]["method"])
     return f"{method} [{row['range']}]" if len(ranges) > 1 else method
 
@@ -137,8 +142,7 @@ def write_table(table: list[dict], out: Path) -> None:
 
 def banded_groups(meta: dict) -> list[int]:
     """The range groups of a run that have a band (all but ``none``; the first group if none has)."""
-    ranges = meta.get("ranges", ["0.3/0.7"])
-    return [i for i, r in enumerate(ranges) if r != "none"] or [0]
+    return [i for i, r in enumerate(ranges_of(meta)) if r != "none"] or [0]
 
 
 def plot_curriculum(run_dir: Path, meta: dict, path: Path, group: int = 0, panels: int = 4) -> bool:
@@ -151,7 +155,7 @@ def plot_curriculum(run_dir: Path, meta: dict, path: Path, group: int = 0, panel
     xs, ys, free = grid["x"], grid["y"], grid["free"]
     chosen = [files[int(round(i))] for i in np.linspace(0, len(files) - 1, min(panels, len(files)))]
     seeds = meta["config"]["seeds"]
-    ranges = meta.get("ranges", ["0.3/0.7"])
+    ranges = ranges_of(meta)
     lambda1, lambda2 = (None, None) if ranges[group] == "none" else map(float, ranges[group].split("/"))
     fig, axes = plt.subplots(1, len(chosen), figsize=(4 * len(chosen) + 1, 4), squeeze=False)
     image = None
@@ -212,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     write_table(results_table(runs), out)
     made = [out / "curves.png", out / "results.md", out / "results.csv"]
     for run_dir, (meta, _) in zip(args.runs, runs, strict=True):
-        ranges = meta.get("ranges", ["0.3/0.7"])
+        ranges = ranges_of(meta)
         for group in banded_groups(meta):
             # A sweep gets one figure per range, named after it.
             suffix = f"_{ranges[group].replace('/', '-')}" if len(ranges) > 1 else ""
