@@ -85,7 +85,8 @@ def _load(target: Path, seed_index: int | None):
         )
     template = jax.eval_shape(trainer.init_all)
     state = checkpoint_lib.restore(mngr, step, template, include_buffers=False)
-    # Evaluation needs no buffers: drop their placeholders; the rest left unrestored is empty arrays.
+    # Evaluation needs no buffers, so drop their unrestored placeholders. What else the restore
+    # leaves as shapes (the empty MJX data fields) becomes zeros of that shape.
     state = state.replace(forward_buffer=None, reset_buffer=None)
     state = jax.tree.map(
         lambda x: jnp.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x, state
