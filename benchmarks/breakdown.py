@@ -1,0 +1,167 @@
+"""Where the full training step's time goes: each part timed alone, the same way as the whole.
+
+Each part runs ``--chunk`` times in a ``lax.scan``, vmapped over ``--seeds``, jitted once and
+timed after a warm-up call, so its milliseconds per step compare directly with the full step's
+(``throughput.py``). The parts: one SAC update (the acting role's), the discriminator and RND
+updates, the env step, sampling two batches, writing both buffers, and choosing one role's
+learner state per seed (``jnp.where`` over both, as the trainer does). What is left of the full
+step beyond their sum is the phase logic, the actions and fusion effects.
+
+    python benchmarks/breakdown.py --env maze2d_1way --seeds 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+from arl_jax import buffer as buffer_lib
+from arl_jax import config as config_lib
+from arl_jax.runner import versions
+from arl_jax.sac import Transition
+from arl_jax.trainer import Trainer, _select
+
+
+def _time(fn, carry, chunk: int, repeats: int) -> dict:
+    """Median ms per step of ``fn`` (carry -> carry) scanned ``chunk`` times."""
+    run = jax.jit(lambda c: jax.lax.scan(lambda c, _: (fn(c), None), c, None, length=chunk)[0], donate_argnums=0)
+    t0 = time.perf_counter()
+    compiled = run.lower(carry).compile()
+    compile_s = time.perf_counter() - t0
+    carry = jax.block_until_ready(compiled(carry))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        carry = jax.block_until_ready(compiled(carry))
+        times.append(time.perf_counter() - t0)
+    return {"compile_s": compile_s, "step_ms": 1e3 * sorted(times)[len(times) // 2] / chunk}
+
+
+def parts(trainer: Trainer, state) -> dict:
+    """Name -> (per-seed function carry -> carry, its per-seed carry)."""
+    cfg, env = trainer.cfg, trainer.env
+    b = cfg.batch_size
+
+    def batch_of(key):
+        k1, k2 = jax.random.split(key)
+        obs = jax.random.normal(k1, (b, env.observation_size))
+        return Transition(obs, jnp.tanh(obs[:, :1]) * jnp.ones((b, env.action_size)), jnp.zeros(b), obs, jnp.zeros(b))
+
+    def sac(c):
+        s, key = c
+        k_batch, k_update, key = jax.random.split(key, 3)
+        return trainer.forward_sac.update(s, batch_of(k_batch), k_update)[0], key
+
+    def disc(c):
+        s, key = c
+        k_batch, key = jax.random.split(key)
+        x = batch_of(k_batch)
+        return trainer.disc.update(s, x.obs, x.action, x.reward, jnp.ones(b))[0], key
+
+    def rnd(c):
+        s, key = c
+        k_batch, key = jax.random.split(key)
+        return trainer.rnd.update(s, batch_of(k_batch).next_obs)[0], key
+
+    def env_step(c):
+        s, key = c
+        k_act, key = jax.random.split(key)
+        return env.step(s, jax.random.uniform(k_act, (env.action_size,), minval=-1.0, maxval=1.0)), key
+
+    def sample(c):
+        bufs, acc, key = c
+        k1, k2, key = jax.random.split(key, 3)
+        x, _ = buffer_lib.sample(bufs[0], k1, b)
+        y, _ = buffer_lib.sample(bufs[1], k2, b)
+        return bufs, acc + jnp.sum(x.obs) + jnp.sum(y.next_obs), key
+
+    def write(c):
+        bufs, key = c
+        k_obs, key = jax.random.split(key)
+        obs = jax.random.normal(k_obs, (env.observation_size,))
+        tr = Transition(obs, jnp.zeros(env.action_size), jnp.float32(0), obs, jnp.float32(0))
+        return tuple(buffer_lib.add(x, tr, jnp.int32(0), jnp.bool_(True)) for x in bufs), key
+
+    def select(c):
+        forward, reset, key = c
+        pick, key = jax.random.split(key)
+        chosen = _select(jax.random.bernoulli(pick), forward, reset)
+        # Written back as both do in the trainer (the acting one updated, the other kept).
+        return _select(pick[0] > pick[1], chosen, forward), _select(pick[0] <= pick[1], chosen, reset), key
+
+    key = state.key
+    return {
+        "sac_update": (sac, (state.forward, key)),
+        "disc_update": (disc, (state.disc, key)),
+        "rnd_update": (rnd, (state.rnd, key)),
+        "env_step": (env_step, (state.env, key)),
+        "sample_2_batches": (sample, ((state.forward_buffer, state.reset_buffer), jnp.float32(0), key)),
+        "write_2_buffers": (write, ((state.forward_buffer, state.reset_buffer), key)),
+        "select_role": (select, (state.forward, state.reset, key)),
+        "full_step": (lambda s: trainer.step(s)[0], state),
+    }
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="maze2d_1way")
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--chunk", type=int, default=200)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--capacity", type=int, default=100_000, help="buffer capacity per seed and role")
+    p.add_argument("--config", help="config file or name in configs/ (default: the paper's sizes)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = p.parse_args(argv)
+    cfg = config_lib.load(
+        args.config,
+        args.set,
+        env=args.env,
+        seeds=args.seeds,
+        chunk_steps=args.chunk,
+        steps=max(args.capacity, args.chunk),
+        warmup_steps=0,
+        buffer={"capacity": args.capacity},
+    )
+    trainer = Trainer(cfg)
+    device = jax.devices()[0]
+    # Buffers half full so sampling reads spread-out rows, as in a run.
+    state = trainer.init_all()
+    half = args.capacity // 2
+    state = state.replace(
+        forward_buffer=state.forward_buffer.replace(size=jnp.full_like(state.forward_buffer.size, half)),
+        reset_buffer=state.reset_buffer.replace(size=jnp.full_like(state.reset_buffer.size, half)),
+    )
+    rows = []
+    for name, (fn, carry) in parts(trainer, jax.tree.map(lambda x: x[0], state)).items():
+        batched = jax.tree.map(lambda x: jnp.broadcast_to(x, (args.seeds, *jnp.shape(x))).copy(), carry)
+        result = _time(jax.vmap(fn), batched, args.chunk, args.repeats)
+        row = {
+            "benchmark": "step_breakdown",
+            "part": name,
+            "env": args.env,
+            "seeds": args.seeds,
+            "device": device.device_kind,
+            "chunk_steps": args.chunk,
+            "buffer_capacity": args.capacity,
+            "command": " ".join(["python", *sys.argv]),
+            "versions": versions(),
+            **result,
+        }
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    full = rows[-1]["step_ms"]
+    print(f"\n{'part':>18} {'ms/step':>9} {'of full':>8}   ({device.device_kind}, {args.seeds} seeds)")
+    for r in rows:
+        print(f"{r['part']:>18} {r['step_ms']:>9.3f} {100 * r['step_ms'] / full:>7.0f}%")
+    rest = full - sum(r["step_ms"] for r in rows[:-1])
+    print(f"{'rest (logic, fusion)':>18} {rest:>9.3f} {100 * rest / full:>7.0f}%")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
