@@ -89,10 +89,11 @@ class MetricLog:
             self.sums[k] = self.sums.get(k, 0.0) + s
             self.counts[k] = self.counts.get(k, 0.0) + c
 
-    def means(self) -> dict[str, np.ndarray]:
+    def means(self, clear: bool = True) -> dict[str, np.ndarray]:
         with np.errstate(invalid="ignore", divide="ignore"):
             out = {k: self.sums[k] / self.counts[k] for k in self.sums}
-        self.sums, self.counts = {}, {}
+        if clear:
+            self.sums, self.counts = {}, {}
         return out
 
     def write(self, rows: list[dict]) -> None:
@@ -155,11 +156,13 @@ class StopRequest:
 
 
 def _truncate_rows(path: Path, after_step: int) -> None:
-    """Drop metric rows logged after ``after_step`` (written after the checkpoint a run resumes from)."""
+    """Drop metric rows logged after ``after_step`` (written after the checkpoint a run resumes from)
+    and the rows a stop wrote (the resumed run logs that interval in full at its next log step)."""
     if not path.exists():
         return
     lines = [line for line in path.read_text().splitlines() if line.strip()]
-    kept = [line for line in lines if json.loads(line)["step"] <= after_step]
+    rows = [json.loads(line) for line in lines]
+    kept = [line for line, r in zip(lines, rows) if r["step"] <= after_step and not r.get("stopped")]
     path.write_text("".join(line + "\n" for line in kept))
 
 
@@ -256,7 +259,9 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
         }
         checkpoint_lib.save(mngr, step, state, {**meta, "log": log_state}, cfg.checkpoint.buffers)
 
-    def log_step(step: int) -> None:
+    def log_step(step: int, stopped: bool = False) -> None:
+        """Evaluate and write one row per seed. A stop's row (``stopped``) keeps the running
+        training means, so a resumed run's rows equal an uninterrupted run's."""
         nonlocal last_time, last_step
         step_key = jax.random.fold_in(eval_base, step)
         keys = jax.vmap(lambda i: jax.random.fold_in(step_key, i))(seed_index)
@@ -266,7 +271,7 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
         lambdas = sharding.to_host((state.curriculum.lambda1, state.curriculum.lambda2))
         if primary:
             np.save(grid_dir / f"step_{step:010d}.npy", probs.astype(np.float16))
-        train_means = log.means()
+        train_means = log.means(clear=not stopped)
         now = time.time()
         sps = (step - last_step) * n / max(now - last_time, 1e-9)
         last_time, last_step = now, step
@@ -291,6 +296,8 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
                 "curriculum/reset_step_fraction": float(counters.reset_steps[i] / env_steps[i]),
                 "train/continuing_reward": float(counters.task_reward[i] / env_steps[i]),
             }
+            if stopped:
+                row["stopped"] = True
             row.update({k: _clean(v[i]) for k, v in result.items()})
             row.update({k: _clean(v[i]) for k, v in train_means.items()})
             rows.append(row)
@@ -323,10 +330,14 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
                     save_checkpoint(step)
                 bar.close()
                 print(
-                    f"stopped at step {step:,}: checkpoint saved, metrics in {metrics_path}; "
-                    f"continue with --resume {run_dir}",
+                    f"stopped at step {step:,}: checkpoint saved; continue with --resume {run_dir}",
                     file=sys.stderr,
                 )
+                if step > last_step:
+                    # Saved first, so a second Ctrl-C here loses only this row.
+                    print("evaluating the stopped step (Ctrl-C again to skip)", file=sys.stderr)
+                    log_step(step, stopped=True)
+                print(f"metrics in {metrics_path}", file=sys.stderr)
                 raise KeyboardInterrupt
     finally:
         board.close()

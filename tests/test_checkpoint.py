@@ -59,6 +59,10 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(runner.MetricLog, "add", original_add)
     mngr = checkpoint_lib.manager(part, keep=3)
     assert mngr.latest_step() == 100  # mid-way between log steps
+    # The stop evaluates and logs the step it stopped at; the resume drops that row again.
+    stopped = [json.loads(line) for line in (part / "metrics.jsonl").read_text().splitlines()]
+    assert {r["step"] for r in stopped if r.get("stopped")} == {100}
+    assert all(r["eval/success_rate"] is not None for r in stopped if r.get("stopped"))
 
     # A half-written later step (Orbax's temporary folder) is never taken for a checkpoint.
     (part / "checkpoints" / "300.orbax-checkpoint-tmp-1234").mkdir()
