@@ -72,7 +72,9 @@ def measure_python_loop(cfg: config_lib.Config, steps: int) -> dict:
     step from a Python loop (no vmap over seeds, no scan over steps)."""
     trainer = Trainer(cfg)
     step = jax.jit(trainer.step, donate_argnums=0)
-    states = [jax.tree.map(lambda x, i=i: x[i], trainer.init_all()) for i in range(cfg.seeds)]
+    every = trainer.init_all()
+    states = [jax.tree.map(lambda x, i=i: x[i], every) for i in range(cfg.seeds)]
+    del every
     t0 = time.perf_counter()
     states = [step(s)[0] for s in states]  # compile (once) and warm up
     jax.block_until_ready(states)
