@@ -161,8 +161,9 @@ def _truncate_rows(path: Path, after_step: int) -> None:
     if not path.exists():
         return
     lines = [line for line in path.read_text().splitlines() if line.strip()]
-    rows = [json.loads(line) for line in lines]
-    kept = [line for line, r in zip(lines, rows) if r["step"] <= after_step and not r.get("stopped")]
+    kept = [
+        line for line in lines if (row := json.loads(line))["step"] <= after_step and not row.get("stopped")
+    ]
     path.write_text("".join(line + "\n" for line in kept))
 
 

@@ -5,7 +5,9 @@ timed after a warm-up call, so its milliseconds per step compare directly with t
 (``throughput.py``). The parts: one SAC update (the acting role's), the discriminator and RND
 updates, the env step, sampling two batches, writing both buffers, and choosing one role's
 learner state per seed (``jnp.where`` over both, as the trainer does). What is left of the full
-step beyond their sum is the phase logic, the actions and fusion effects.
+step beyond their sum is the phase logic, the actions and fusion effects. Then two layouts of the
+role choice around the SAC update: the trainer's selection, and a stacked role axis (gather the
+acting learner, write back only its slice).
 
     python benchmarks/breakdown.py --env maze2d_1way --seeds 10
 """
@@ -29,7 +31,11 @@ from arl_jax.trainer import Trainer, _select
 
 def _time(fn, carry, chunk: int, repeats: int) -> dict:
     """Median ms per step of ``fn`` (carry -> carry) scanned ``chunk`` times."""
-    run = jax.jit(lambda c: jax.lax.scan(lambda c, _: (fn(c), None), c, None, length=chunk)[0], donate_argnums=0)
+
+    def scanned(c):
+        return jax.lax.scan(lambda c, _: (fn(c), None), c, None, length=chunk)[0]
+
+    run = jax.jit(scanned, donate_argnums=0)
     t0 = time.perf_counter()
     compiled = run.lower(carry).compile()
     compile_s = time.perf_counter() - t0
@@ -42,15 +48,16 @@ def _time(fn, carry, chunk: int, repeats: int) -> dict:
     return {"compile_s": compile_s, "step_ms": 1e3 * sorted(times)[len(times) // 2] / chunk}
 
 
-def parts(trainer: Trainer, state) -> dict:
-    """Name -> (per-seed function carry -> carry, its per-seed carry)."""
+def parts(trainer: Trainer, state) -> tuple[dict, dict]:
+    """Two dicts name -> (per-seed function carry -> carry, its per-seed carry): layouts of the role
+    choice compared with the SAC update alone, and the parts of the step."""
     cfg, env = trainer.cfg, trainer.env
     b = cfg.batch_size
 
     def batch_of(key):
-        k1, k2 = jax.random.split(key)
-        obs = jax.random.normal(k1, (b, env.observation_size))
-        return Transition(obs, jnp.tanh(obs[:, :1]) * jnp.ones((b, env.action_size)), jnp.zeros(b), obs, jnp.zeros(b))
+        obs = jax.random.normal(key, (b, env.observation_size))
+        action = jnp.tanh(obs[:, :1]) * jnp.ones((b, env.action_size))
+        return Transition(obs, action, jnp.zeros(b), obs, jnp.zeros(b))
 
     def sac(c):
         s, key = c
@@ -91,11 +98,34 @@ def parts(trainer: Trainer, state) -> dict:
         forward, reset, key = c
         pick, key = jax.random.split(key)
         chosen = _select(jax.random.bernoulli(pick), forward, reset)
-        # Written back as both do in the trainer (the acting one updated, the other kept).
+        # Written back as the trainer does (the acting one replaced, the other kept), under
+        # predicates of their own so that XLA cannot fold the round trip away.
         return _select(pick[0] > pick[1], chosen, forward), _select(pick[0] <= pick[1], chosen, reset), key
 
+    def select_and_update(c):
+        forward, reset, key = c
+        pick, k_batch, k_update, key = jax.random.split(key, 4)
+        is_forward = jax.random.bernoulli(pick)
+        new, _ = trainer.forward_sac.update(_select(is_forward, forward, reset), batch_of(k_batch), k_update)
+        return _select(is_forward, new, forward), _select(~is_forward, new, reset), key
+
+    def stacked_update(c):
+        agents, key = c
+        pick, k_batch, k_update, key = jax.random.split(key, 4)
+        role = jax.random.bernoulli(pick).astype(jnp.int32)
+        acting = jax.tree.map(lambda x: x[role], agents)
+        new, _ = trainer.forward_sac.update(acting, batch_of(k_batch), k_update)
+        return jax.tree.map(lambda x, v: x.at[role].set(v), agents, new), key
+
     key = state.key
-    return {
+    stacked = jax.tree.map(lambda r, f: jnp.stack([r, f]), state.reset, state.forward)
+    alternatives = {
+        # The trainer's layout: both roles' learners apart, the acting one picked and written back.
+        "sac_update_select_role": (select_and_update, (state.forward, state.reset, key)),
+        # A role axis instead: gather the acting learner, scatter back only its slice.
+        "sac_update_stacked_role": (stacked_update, (stacked, key)),
+    }
+    return alternatives, {
         "sac_update": (sac, (state.forward, key)),
         "disc_update": (disc, (state.disc, key)),
         "rnd_update": (rnd, (state.rnd, key)),
@@ -136,8 +166,9 @@ def main(argv=None) -> int:
         forward_buffer=state.forward_buffer.replace(size=jnp.full_like(state.forward_buffer.size, half)),
         reset_buffer=state.reset_buffer.replace(size=jnp.full_like(state.reset_buffer.size, half)),
     )
-    rows = []
-    for name, (fn, carry) in parts(trainer, jax.tree.map(lambda x: x[0], state)).items():
+    rows, alt_rows = [], []
+    alternatives, step_parts = parts(trainer, jax.tree.map(lambda x: x[0], state))
+    for name, (fn, carry) in [*step_parts.items(), *alternatives.items()]:
         batched = jax.tree.map(lambda x: jnp.broadcast_to(x, (args.seeds, *jnp.shape(x))).copy(), carry)
         result = _time(jax.vmap(fn), batched, args.chunk, args.repeats)
         row = {
@@ -152,7 +183,7 @@ def main(argv=None) -> int:
             "versions": versions(),
             **result,
         }
-        rows.append(row)
+        (alt_rows if name in alternatives else rows).append(row)
         print(json.dumps(row), flush=True)
     full = rows[-1]["step_ms"]
     print(f"\n{'part':>18} {'ms/step':>9} {'of full':>8}   ({device.device_kind}, {args.seeds} seeds)")
@@ -160,6 +191,10 @@ def main(argv=None) -> int:
         print(f"{r['part']:>18} {r['step_ms']:>9.3f} {100 * r['step_ms'] / full:>7.0f}%")
     rest = full - sum(r["step_ms"] for r in rows[:-1])
     print(f"{'rest (logic, fusion)':>18} {rest:>9.3f} {100 * rest / full:>7.0f}%")
+    alone = rows[0]["step_ms"]
+    print("\nthe acting role's SAC update with its role choice, against the update alone:")
+    for r in alt_rows:
+        print(f"{r['part']:>24} {r['step_ms']:>9.3f} ms  (+{r['step_ms'] - alone:.3f} ms)")
     return 0
 
 

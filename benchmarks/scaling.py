@@ -1,4 +1,5 @@
-"""Throughput against seed count, one line per env and device, from throughput.py's JSON lines.
+"""Throughput against seed count, one line per env, device and variant (``--set`` overrides,
+XLA_FLAGS, the per-seed Python loop as a dashed line), from throughput.py's JSON lines.
 
 python benchmarks/throughput.py --seeds 1,10,100,1000 > tp.jsonl
 python benchmarks/scaling.py tp.jsonl [more.jsonl ...] --out scaling.png
@@ -30,21 +31,32 @@ def main(argv=None) -> int:
             row = json.loads(line)
             if row.get("benchmark") != "full_training_step":
                 continue
-            series[(row["env"], row["device"])][row["seeds"]] = row["seed_steps_per_s"]
+            variant = ", ".join([*row.get("overrides", []), *(["XLA_FLAGS"] if row.get("xla_flags") else [])])
+            series[(row["env"], row["device"], variant)][row["seeds"]] = row["seed_steps_per_s"]
+            if "python_loop" in row:
+                loop = (row["env"], row["device"], "per-seed Python loop")
+                series[loop][row["seeds"]] = row["python_loop"]["seed_steps_per_s"]
     if not series:
         print("no full_training_step rows found", file=sys.stderr)
         return 1
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    for (env, device), points in sorted(series.items()):
+    fig, ax = plt.subplots(figsize=(10, 4.8))
+    for (env, device, variant), points in sorted(series.items()):
         seeds = sorted(points)
-        ax.plot(seeds, [points[n] for n in seeds], marker="o", label=f"{env}, {device}")
+        loop = variant == "per-seed Python loop"
+        ax.plot(
+            seeds,
+            [points[n] for n in seeds],
+            marker="x" if loop else "o",
+            linestyle="--" if loop else "-",
+            label=", ".join(x for x in (env, device, variant) if x),
+        )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("seeds trained in parallel")
     ax.set_ylabel("seed-steps per second (full training step)")
     ax.set_title("arl-jax throughput against seed count")
     ax.grid(alpha=0.3, which="both")
-    ax.legend()
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))  # outside: lines cross
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
     print(args.out)

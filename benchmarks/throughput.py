@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -177,6 +178,8 @@ def main(argv=None) -> int:
             "hidden_sizes": list(cfg.forward.hidden_sizes),
             "batch_size": cfg.batch_size,
             "command": " ".join(["python", *sys.argv]),
+            "overrides": args.set,
+            "xla_flags": os.environ.get("XLA_FLAGS", ""),
             "versions": versions(),
             **result,
         }

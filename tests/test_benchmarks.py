@@ -1,4 +1,4 @@
-"""The throughput benchmark and its scaling plot run end to end (tiny config, CPU)."""
+"""The throughput benchmark, its scaling plot and the step breakdown run end to end (tiny config, CPU)."""
 
 import json
 import sys
@@ -29,3 +29,15 @@ def test_throughput_rows_and_the_scaling_plot(tmp_path, capsys):
     assert scaling.main([str(lines), "--out", str(png)]) == 0
     image = matplotlib.image.imread(png)
     assert image.shape[0] > 100 and image.std() > 0
+
+
+def test_breakdown_times_every_part_and_both_role_layouts(capsys):
+    import breakdown
+
+    argv = ["--config", "tiny", "--seeds", "2", "--chunk", "4", "--repeats", "1", "--capacity", "256"]
+    assert breakdown.main(argv) == 0
+    out = capsys.readouterr().out
+    rows = {r["part"]: r for r in (json.loads(line) for line in out.splitlines() if line.startswith("{"))}
+    assert {"sac_update", "env_step", "select_role", "full_step", "sac_update_stacked_role"} <= set(rows)
+    assert all(r["step_ms"] > 0 and r["seeds"] == 2 for r in rows.values())
+    assert "rest (logic, fusion)" in out
