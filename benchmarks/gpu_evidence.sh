@@ -1,36 +1,41 @@
 #!/usr/bin/env bash
-# Every GPU figure of this session's issues in one command on one GPU (device time is scarce):
-# throughput benchmarks first, each alone and under its own time limit (about 540 s in all), then
-# all training runs at once for TRAIN_S seconds.
-#   bash benchmarks/gpu_evidence.sh OUT_DIR TRAIN_S [all|bench|train]
+# Every GPU figure of the open issues on one GPU (device time is scarce): throughput benchmarks
+# first, each alone and under its own time limit (bench1 about 345 s, bench2 about 190 s), then all
+# training runs at once for TRAIN_S seconds.
+#   bash benchmarks/gpu_evidence.sh OUT_DIR TRAIN_S [all|bench|bench1|bench2|train]
 set -uo pipefail
 out=${1:?out dir}; train_s=${2:?seconds of training}; part=${3:-all}
 export PYTHONUNBUFFERED=1
 mkdir -p "$out"
+case $part in all|bench|bench1|bench2|train) ;; *) echo "unknown part: $part" >&2; exit 2;; esac
 if [ "$part" != train ]; then
 # Each row has its own time limit, so one that hangs or runs long costs only its own; the rows
 # come in the order of what is still unmeasured (benchmarks/RESULTS.md), and every line they print
-# lands in benchmarks.txt as it is made, so a call cut short keeps what it had.
+# lands in benchmarks_PART.txt as it is made, so a call cut short keeps what it had.
 row() { local limit=$1; shift; timeout "$limit" "$@" || echo "row stopped (rc $?): $*" >&2; }
 tp=benchmarks/throughput.py
 {
+if [ "$part" != bench2 ]; then
   row 90 python $tp --env maze2d_1way --seeds 100 --chunk 200 --repeats 3 --capacity 100000 --python-loop 10 --floor
   row 60 python benchmarks/breakdown.py --env maze2d_1way --seeds 10 --chunk 200
   row 60 python benchmarks/breakdown.py --env maze2d_1way --seeds 100 --chunk 100
   # 1,000 seeds: buffers of 50k per seed and role keep the program inside one 80 GB card.
   row 90 python $tp --env maze2d_1way --seeds 1000 --chunk 50 --repeats 2 --capacity 50000
   row 45 python $tp --env dclaw_turn --seeds 10 --chunk 10 --repeats 2 --capacity 100000
+fi
+if [ "$part" != bench1 ]; then
   row 45 python $tp --env maze2d_1way --seeds 10 --chunk 200 --repeats 3 --capacity 100000 --set stack_roles=false
   # XLA's CUDA graphs (command buffers) around the scan's loop body: fewer kernel launches.
   row 45 env XLA_FLAGS=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE \
     python $tp --env maze2d_1way --seeds 10 --chunk 200 --repeats 3 --capacity 100000
   row 60 python $tp --env maze2d_1way --seeds 1,10 --chunk 500 --repeats 3 --capacity 100000 --python-loop 100
   row 40 python benchmarks/env_step.py --env antmaze_4way --batch 1000 --steps 100 --repeats 3
-} > "$out/benchmarks.txt" 2>&1
-grep -v '^{' "$out/benchmarks.txt"
-python benchmarks/scaling.py "$out/benchmarks.txt" benchmarks/results/*.jsonl --out "$out/scaling.png"
 fi
-[ "$part" = bench ] && exit 0
+} > "$out/benchmarks_$part.txt" 2>&1
+grep -v '^{' "$out/benchmarks_$part.txt"
+python benchmarks/scaling.py "$out/benchmarks_$part.txt" benchmarks/results/*.jsonl --out "$out/scaling.png"
+fi
+[ "$part" != all ] && [ "$part" != train ] && exit 0
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 source "$(dirname "$0")/start_mps.sh"
 sets=(--set checkpoint.buffers=false --set checkpoint.every=100000000)
