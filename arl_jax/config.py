@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+COMPUTE_DTYPES = ("float32", "bfloat16")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,6 +151,10 @@ class Config:
     """Each step, one SAC update of the role that acted (selected per seed) instead of updating both
     roles and discarding one: the same result for half the SAC work. Needs equal network sizes and
     Adam betas for both roles (otherwise both are updated)."""
+    compute_dtype: str = "float32"
+    """Dtype of every network's matmuls and activations: float32, or bfloat16 (opt-in: changes
+    results; parameters, Adam moments, targets and losses stay float32). Its effect on learning and
+    speed: benchmarks/RESULTS.md."""
     forward: SACConfig = SACConfig(learning_rate=1e-4, entropy_backup=False)
     """Forward policy (sparse task reward)."""
     reset: SACConfig = SACConfig(learning_rate=3e-5)
@@ -338,6 +343,10 @@ def validate(cfg: Config) -> None:
     need(cfg.checkpoint.every >= 1, f"checkpoint.every must be >= 1, got {cfg.checkpoint.every}")
     need(cfg.checkpoint.keep >= 1, f"checkpoint.keep must be >= 1, got {cfg.checkpoint.keep}")
     need(cfg.eval_episodes >= 1, f"eval_episodes must be >= 1, got {cfg.eval_episodes}")
+    need(
+        cfg.compute_dtype in COMPUTE_DTYPES,
+        f"compute_dtype must be one of {', '.join(COMPUTE_DTYPES)}, got {cfg.compute_dtype!r}",
+    )
     c = cfg.curriculum
     for lambda1, lambda2 in lambda_groups(c):
         check_lambdas(lambda1, lambda2)

@@ -20,11 +20,11 @@ class DiscriminatorState:
 class Discriminator:
     """Binary cross-entropy on relabeled forward transitions, optimised with RMSprop."""
 
-    def __init__(self, obs_size: int, action_size: int, cfg: DiscriminatorConfig):
+    def __init__(self, obs_size: int, action_size: int, cfg: DiscriminatorConfig, dtype=jnp.float32):
         self.cfg = cfg
         self.obs_size = obs_size
         self.action_size = action_size
-        self.net = StateActionScore(cfg.hidden_sizes)
+        self.net = StateActionScore(cfg.hidden_sizes, dtype)
         self.optimizer = optax.rmsprop(cfg.learning_rate)
 
     def init(self, key: jax.Array) -> DiscriminatorState:

@@ -1,8 +1,13 @@
-"""Flax modules: MLP, tanh-Gaussian actor, twin critic, RND nets, discriminator."""
+"""Flax modules: MLP, tanh-Gaussian actor, twin critic, RND nets, discriminator.
+
+``dtype`` is the dtype of a module's matmuls and activations; parameters are always float32 and
+outputs are returned as float32, so losses, targets and optimiser state never see bfloat16.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -17,12 +22,13 @@ class MLP(nn.Module):
 
     hidden_sizes: Sequence[int]
     out_size: int
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for width in self.hidden_sizes:
-            x = nn.relu(nn.Dense(width)(x))
-        return nn.Dense(self.out_size)(x)
+            x = nn.relu(nn.Dense(width, dtype=self.dtype)(x))
+        return nn.Dense(self.out_size, dtype=self.dtype)(x).astype(jnp.float32)
 
 
 class Actor(nn.Module):
@@ -30,10 +36,11 @@ class Actor(nn.Module):
 
     hidden_sizes: Sequence[int]
     action_size: int
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
-        out = MLP(self.hidden_sizes, 2 * self.action_size)(obs)
+        out = MLP(self.hidden_sizes, 2 * self.action_size, self.dtype)(obs)
         mean, log_std = jnp.split(out, 2, axis=-1)
         return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
 
@@ -42,6 +49,7 @@ class TwinCritic(nn.Module):
     """Two independent Q networks evaluated as one batched call: ``[2, ...]``."""
 
     hidden_sizes: Sequence[int]
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
@@ -53,17 +61,18 @@ class TwinCritic(nn.Module):
             out_axes=0,
             axis_size=2,
         )
-        return twin(self.hidden_sizes, 1)(jnp.concatenate([obs, action], axis=-1))[..., 0]
+        return twin(self.hidden_sizes, 1, self.dtype)(jnp.concatenate([obs, action], axis=-1))[..., 0]
 
 
 class StateActionScore(nn.Module):
     """A scalar logit of (state, action): the success discriminator before its sigmoid."""
 
     hidden_sizes: Sequence[int]
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
-        return MLP(self.hidden_sizes, 1)(jnp.concatenate([obs, action], axis=-1))[..., 0]
+        return MLP(self.hidden_sizes, 1, self.dtype)(jnp.concatenate([obs, action], axis=-1))[..., 0]
 
 
 def sample_tanh_gaussian(mean: jax.Array, log_std: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array]:

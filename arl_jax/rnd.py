@@ -23,11 +23,11 @@ class RNDState:
 class RND:
     """Bonus ||f_hat(s) - f(s)||^2; the reward divides it by its running standard deviation."""
 
-    def __init__(self, obs_size: int, cfg: RNDConfig):
+    def __init__(self, obs_size: int, cfg: RNDConfig, dtype=jnp.float32):
         self.cfg = cfg
         self.obs_size = obs_size
-        self.target = MLP(cfg.hidden_sizes, cfg.embedding_size)
-        self.predictor = MLP(cfg.hidden_sizes, cfg.embedding_size)
+        self.target = MLP(cfg.hidden_sizes, cfg.embedding_size, dtype)
+        self.predictor = MLP(cfg.hidden_sizes, cfg.embedding_size, dtype)
         self.optimizer = optax.adam(cfg.learning_rate)
 
     def init(self, key: jax.Array) -> RNDState:

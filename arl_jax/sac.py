@@ -46,12 +46,12 @@ class SACState:
 class SAC:
     """Static parts of one SAC learner (networks, optimisers, hyperparameters)."""
 
-    def __init__(self, obs_size: int, action_size: int, cfg: SACConfig):
+    def __init__(self, obs_size: int, action_size: int, cfg: SACConfig, dtype=jnp.float32):
         self.cfg = cfg
         self.obs_size = obs_size
         self.action_size = action_size
-        self.actor = Actor(cfg.hidden_sizes, action_size)
-        self.critic = TwinCritic(cfg.hidden_sizes)
+        self.actor = Actor(cfg.hidden_sizes, action_size, dtype)
+        self.critic = TwinCritic(cfg.hidden_sizes, dtype)
         # Adam's moments here; the learning rate is applied in update, so it may be a traced value.
         self.optimizer = optax.scale_by_adam(b1=cfg.adam_b1, b2=cfg.adam_b2)
 

@@ -85,10 +85,11 @@ class Trainer:
         self.rule = get_rule(cfg.method)
         self.derived = derived(cfg, self.env.max_episode_steps)
         obs_size, act_size = self.env.observation_size, self.env.action_size
-        self.forward_sac = SAC(obs_size, act_size, cfg.forward)
-        self.reset_sac = SAC(obs_size, act_size, cfg.reset)
-        self.rnd = RND(obs_size, cfg.rnd)
-        self.disc = Discriminator(obs_size, act_size, cfg.disc)
+        dtype = jnp.dtype(cfg.compute_dtype)
+        self.forward_sac = SAC(obs_size, act_size, cfg.forward, dtype)
+        self.reset_sac = SAC(obs_size, act_size, cfg.reset, dtype)
+        self.rnd = RND(obs_size, cfg.rnd, dtype)
+        self.disc = Discriminator(obs_size, act_size, cfg.disc, dtype)
         # Both roles' learners have the same shapes and Adam settings, so one update serves both.
         self.stack_roles = cfg.stack_roles and (
             cfg.forward.hidden_sizes,

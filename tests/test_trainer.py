@@ -139,3 +139,21 @@ def test_stacked_roles_equal_updating_both_and_masking():
     assert int(a.counters.env_steps[0]) == 100 and float(jnp.mean(a.counters.reset_steps)) > 0
     # Different sizes per role: both are updated.
     assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).stack_roles
+
+
+def test_bfloat16_compute_is_an_opt_in_that_keeps_float32_state():
+    with pytest.raises(config_lib.ConfigError, match="compute_dtype must be one of float32, bfloat16"):
+        config_lib.load("tiny", ["compute_dtype=float16"])
+    full = Trainer(config_lib.load("tiny", ["warmup_steps=20"]))
+    half = Trainer(config_lib.load("tiny", ["warmup_steps=20", "compute_dtype=bfloat16"]))
+    init = full.init_all()
+    a, _ = jax.jit(jax.vmap(full.chunk))(init)
+    b, _ = jax.jit(jax.vmap(half.chunk))(init)
+    # Same state layout (checkpoints interchange), all float32 and finite.
+    assert jax.tree.structure(a) == jax.tree.structure(b)
+    for x in jax.tree.leaves((b.forward, b.reset, b.rnd, b.disc)):
+        if jnp.issubdtype(x.dtype, jnp.floating):
+            assert x.dtype == jnp.float32 and bool(jnp.all(jnp.isfinite(x)))
+    # And the option really changes the arithmetic.
+    diff = jax.tree.map(lambda x, y: jnp.max(jnp.abs(x - y)), a.forward.actor_params, b.forward.actor_params)
+    assert max(float(d) for d in jax.tree.leaves(diff)) > 1e-6
