@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every GPU figure of the open issues on one GPU (device time is scarce): throughput benchmarks
-# first, each alone and under its own time limit (bench1 about 345 s, bench2 about 190 s), then all
+# first, each alone and under its own time limit (bench1 about 345 s, bench2 about 250 s), then all
 # training runs at once for TRAIN_S seconds.
 #   bash benchmarks/gpu_evidence.sh OUT_DIR TRAIN_S [all|bench|bench1|bench2|train]
 set -uo pipefail
@@ -28,6 +28,9 @@ if [ "$part" != bench1 ]; then
   # XLA's CUDA graphs (command buffers) around the scan's loop body: fewer kernel launches.
   row 45 env XLA_FLAGS=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE \
     python $tp --env maze2d_1way --seeds 10 --chunk 200 --repeats 3 --capacity 100000
+  # The bfloat16 opt-in (its learning effect: benchmarks/RESULTS.md, CPU preset).
+  row 60 python $tp --env maze2d_1way --seeds 10,100 --chunk 200 --repeats 3 --capacity 100000 \
+    --set compute_dtype=bfloat16
   row 60 python $tp --env maze2d_1way --seeds 1,10 --chunk 500 --repeats 3 --capacity 100000 --python-loop 100
   row 40 python benchmarks/env_step.py --env antmaze_4way --batch 1000 --steps 100 --repeats 3
 fi
