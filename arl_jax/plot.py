@@ -53,9 +53,22 @@ def ranges_of(meta: dict) -> list[str]:
 
 
 def label_of(meta: dict, row: dict) -> str:
+    """The method, with the run's directory name where several runs of one method are compared
+    (``run_name``, set by :func:`name_repeated_methods`) and the range where a run sweeps them."""
     ranges = ranges_of(meta)
     method = row.get("method", meta["config"]["method"])
+    if "run_name" in meta:
+        method = f"{method} ({meta['run_name']})"
     return f"{method} [{row['range']}]" if len(ranges) > 1 else method
+
+
+def name_repeated_methods(run_dirs: list[Path], runs: list[tuple[dict, list[dict]]]) -> None:
+    """Runs of the same method (an ablation of some setting) get their directory's name in their
+    labels, so their curves and table rows stay apart instead of pooling their seeds."""
+    methods = [meta["config"]["method"] for meta, _ in runs]
+    for run_dir, (meta, _) in zip(run_dirs, runs, strict=True):
+        if methods.count(meta["config"]["method"]) > 1:
+            meta["run_name"] = run_dir.name
 
 
 def series(runs: list[tuple[dict, list[dict]]]) -> dict[str, dict[str, dict[int, list[float]]]]:
@@ -208,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     except RunError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    name_repeated_methods(args.runs, runs)
     if args.max_step is not None:
         runs = [(meta, [r for r in rows if r["step"] <= args.max_step]) for meta, rows in runs]
     out = args.out or args.runs[0].parent / "plots"

@@ -49,6 +49,34 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
     assert "ours [none]" in table and "ours [0.3/0.7]" in table and "± " in table
 
 
+def test_runs_of_one_method_keep_their_own_labels(tmp_path):
+    """Two runs of one method (an ablation of a setting) are two rows, not one pooled row."""
+    for name, sr in (("fp32", 0.8), ("bf16", 0.4)):
+        run = tmp_path / name
+        run.mkdir()
+        (run / "config.json").write_text(
+            json.dumps({"config": {"env": "maze2d_1way", "method": "ours", "seeds": 2, "eval_episodes": 50}})
+        )
+        rows = [
+            {
+                "step": step,
+                "seed": seed,
+                "range": "0.3/0.7",
+                "method": "ours",
+                "eval/success_rate": sr,
+                "eval/avg_steps": 100.0,
+                "curriculum/manual_resets": 3,
+            }
+            for step in (0, 10)
+            for seed in (0, 1)
+        ]
+        (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert plot.main([str(tmp_path / "fp32"), str(tmp_path / "bf16"), "--out", str(tmp_path / "out")]) == 0
+    table = (tmp_path / "out" / "results.md").read_text()
+    assert "| ours (fp32) | 10 | 2 |" in table and "| ours (bf16) | 10 | 2 |" in table
+    assert "0.80 ± 0.00" in table and "0.40 ± 0.00" in table
+
+
 def test_plot_rejects_what_is_not_a_run(tmp_path, capsys):
     assert plot.main([str(tmp_path)]) == 2
     assert "not a run directory" in capsys.readouterr().err
