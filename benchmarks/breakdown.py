@@ -17,10 +17,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 
 import jax
 import jax.numpy as jnp
+from throughput import compile_and_time
 
 from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
@@ -33,19 +33,10 @@ def _time(fn, carry, chunk: int, repeats: int) -> dict:
     """Median ms per step of ``fn`` (carry -> carry) scanned ``chunk`` times."""
 
     def scanned(c):
-        return jax.lax.scan(lambda c, _: (fn(c), None), c, None, length=chunk)[0]
+        return (jax.lax.scan(lambda c, _: (fn(c), None), c, None, length=chunk)[0],)
 
-    run = jax.jit(scanned, donate_argnums=0)
-    t0 = time.perf_counter()
-    compiled = run.lower(carry).compile()
-    compile_s = time.perf_counter() - t0
-    carry = jax.block_until_ready(compiled(carry))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        carry = jax.block_until_ready(compiled(carry))
-        times.append(time.perf_counter() - t0)
-    return {"compile_s": compile_s, "step_ms": 1e3 * sorted(times)[len(times) // 2] / chunk}
+    _, compile_s, median, _ = compile_and_time(jax.jit(scanned, donate_argnums=0), (carry,), repeats)
+    return {"compile_s": compile_s, "step_ms": 1e3 * median / chunk}
 
 
 def parts(trainer: Trainer, state) -> tuple[dict, dict]:

@@ -23,6 +23,22 @@ from arl_jax.runner import check_memory, reduce_chunk, versions
 from arl_jax.trainer import Trainer
 
 
+def compile_and_time(fn, args: tuple, repeats: int):
+    """Compile jitted ``fn`` for ``args``, call it once to warm up, then time ``repeats`` calls, each
+    fed the previous call's first output (the donated state). Returns the compiled program, its
+    compile seconds, the median seconds per call and the last outputs."""
+    t0 = time.perf_counter()
+    compiled = fn.lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    out = jax.block_until_ready(compiled(*args))  # first call: allocation and warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(compiled(out[0]))
+        times.append(time.perf_counter() - t0)
+    return compiled, compile_s, sorted(times)[len(times) // 2], out
+
+
 def measure(cfg: config_lib.Config, repeats: int) -> dict:
     trainer = Trainer(cfg)
     check_memory(trainer, jax.devices()[0])
@@ -34,20 +50,8 @@ def measure(cfg: config_lib.Config, repeats: int) -> dict:
         return s, reduce_chunk(metrics)
 
     run_chunk = jax.jit(run, donate_argnums=0)
-    t0 = time.perf_counter()
-    compiled = run_chunk.lower(state).compile()
-    compile_s = time.perf_counter() - t0
+    compiled, compile_s, median, _ = compile_and_time(run_chunk, (state,), repeats)
     memory = memory_per_seed(compiled, cfg.seeds)
-    state, m = compiled(state)  # first call: allocation and warm-up
-    jax.block_until_ready((state, m))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        state, m = compiled(state)
-        jax.block_until_ready((state, m))
-        times.append(time.perf_counter() - t0)
-    times.sort()
-    median = times[len(times) // 2]
     return {
         "compile_s": compile_s,
         "chunk_s_median": median,
