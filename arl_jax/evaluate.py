@@ -85,8 +85,8 @@ def _load(target: Path, seed_index: int | None):
         )
     template = jax.eval_shape(trainer.init_all)
     state = checkpoint_lib.restore(mngr, step, template, include_buffers=False)
-    # Evaluation needs no buffers, so drop their unrestored placeholders. What else the restore
-    # leaves as shapes (the empty MJX data fields) becomes zeros of that shape.
+    # Evaluation needs no buffers, so their unrestored placeholders are dropped; the other leaves
+    # the restore returns as bare shapes (MJX data fields of size zero) become zero arrays.
     state = state.replace(forward_buffer=None, reset_buffer=None)
     state = jax.tree.map(
         lambda x: jnp.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x, state
