@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Every GPU figure of the open issues on one GPU (device time is scarce): throughput benchmarks
-# first, each alone and under its own time limit (bench1 about 345 s, bench2 about 250 s), then all
-# training runs at once for TRAIN_S seconds.
+# first, each alone and under its own time limit (bench1 at most 570 s, bench2 at most 280 s),
+# then all training runs at once for TRAIN_S seconds.
 #   bash benchmarks/gpu_evidence.sh OUT_DIR TRAIN_S [all|bench|bench1|bench2|train]
 set -uo pipefail
 out=${1:?out dir}; train_s=${2:?seconds of training}; part=${3:-all}
@@ -16,17 +16,17 @@ row() { local limit=$1; shift; timeout "$limit" "$@" || echo "row stopped (rc $?
 tp=benchmarks/throughput.py
 {
 if [ "$part" != bench2 ]; then
-  row 90 python $tp --env maze2d_1way --seeds 100 --chunk 200 --repeats 3 --capacity 100000 --python-loop 10 --floor
-  row 60 python benchmarks/breakdown.py --env maze2d_1way --seeds 10 --chunk 200
-  row 60 python benchmarks/breakdown.py --env maze2d_1way --seeds 100 --chunk 100
+  row 180 python $tp --env maze2d_1way --seeds 100 --chunk 200 --repeats 3 --capacity 100000 --python-loop 10 --floor
+  row 100 python benchmarks/breakdown.py --env maze2d_1way --seeds 10 --chunk 200
+  row 100 python benchmarks/breakdown.py --env maze2d_1way --seeds 100 --chunk 100
   # 1,000 seeds: buffers of 50k per seed and role keep the program inside one 80 GB card.
   row 90 python $tp --env maze2d_1way --seeds 1000 --chunk 50 --repeats 2 --capacity 50000
-  row 45 python $tp --env dclaw_turn --seeds 10 --chunk 10 --repeats 2 --capacity 100000
+  row 100 python $tp --env dclaw_turn --seeds 10 --chunk 10 --repeats 2 --capacity 100000
 fi
 if [ "$part" != bench1 ]; then
-  row 45 python $tp --env maze2d_1way --seeds 10 --chunk 200 --repeats 3 --capacity 100000 --set stack_roles=false
+  row 60 python $tp --env maze2d_1way --seeds 10 --chunk 200 --repeats 3 --capacity 100000 --set stack_roles=false
   # XLA's CUDA graphs (command buffers) around the scan's loop body: fewer kernel launches.
-  row 45 env XLA_FLAGS=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE \
+    row 60 env XLA_FLAGS=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE \
     python $tp --env maze2d_1way --seeds 10 --chunk 200 --repeats 3 --capacity 100000
   # The bfloat16 opt-in (its learning effect: benchmarks/RESULTS.md, CPU preset).
   row 60 python $tp --env maze2d_1way --seeds 10,100 --chunk 200 --repeats 3 --capacity 100000 \

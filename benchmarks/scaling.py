@@ -40,13 +40,18 @@ def main(argv=None) -> int:
         print("no full_training_step rows found", file=sys.stderr)
         return 1
     fig, ax = plt.subplots(figsize=(10, 4.8))
-    for (env, device, variant), points in sorted(series.items()):
+    # Distinct colours for up to 20 lines (the default cycle repeats after 10), one marker per device.
+    colours = plt.get_cmap("tab20").colors
+    devices = sorted({device for _, device, _ in series})
+    markers = {device: "osD^vP*X"[i % 8] for i, device in enumerate(devices)}
+    for i, ((env, device, variant), points) in enumerate(sorted(series.items())):
         seeds = sorted(points)
         loop = variant == "per-seed Python loop"
         ax.plot(
             seeds,
             [points[n] for n in seeds],
-            marker="x" if loop else "o",
+            marker=markers.get(device, "o"),
+            color=colours[i % len(colours)],
             linestyle="--" if loop else "-",
             label=", ".join(x for x in (env, device, variant) if x),
         )
