@@ -20,7 +20,7 @@ import sys
 
 import jax
 import jax.numpy as jnp
-from throughput import compile_and_time
+from throughput import compile_and_time, median
 
 from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
@@ -35,8 +35,8 @@ def _time(fn, carry, chunk: int, repeats: int) -> dict:
     def scanned(c):
         return (jax.lax.scan(lambda c, _: (fn(c), None), c, None, length=chunk)[0],)
 
-    _, compile_s, median, _ = compile_and_time(jax.jit(scanned, donate_argnums=0), (carry,), repeats)
-    return {"compile_s": compile_s, "step_ms": 1e3 * median / chunk}
+    _, compile_s, times, _ = compile_and_time(jax.jit(scanned, donate_argnums=0), (carry,), repeats)
+    return {"compile_s": compile_s, "step_ms": 1e3 * median(times) / chunk}
 
 
 def parts(trainer: Trainer, state) -> tuple[dict, dict]:

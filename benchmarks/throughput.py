@@ -15,6 +15,7 @@ import json
 import os
 import sys
 import time
+from collections.abc import Callable
 
 import jax
 
@@ -23,10 +24,11 @@ from arl_jax.runner import check_memory, reduce_chunk, versions
 from arl_jax.trainer import Trainer
 
 
-def compile_and_time(fn, args: tuple, repeats: int):
+def compile_and_time(fn, args: tuple, repeats: int, between: Callable[[], None] | None = None):
     """Compile jitted ``fn`` for ``args``, call it once to warm up, then time ``repeats`` calls, each
-    fed the previous call's first output (the donated state). Returns the compiled program, its
-    compile seconds, the median seconds per call and the last outputs."""
+    fed the previous call's first output (the donated state); ``between`` runs after each timed call
+    (outside its timing). Returns the compiled program, its compile seconds, the seconds of each
+    timed call and the last outputs."""
     t0 = time.perf_counter()
     compiled = fn.lower(*args).compile()
     compile_s = time.perf_counter() - t0
@@ -36,10 +38,19 @@ def compile_and_time(fn, args: tuple, repeats: int):
         t0 = time.perf_counter()
         out = jax.block_until_ready(compiled(out[0]))
         times.append(time.perf_counter() - t0)
-    return compiled, compile_s, sorted(times)[len(times) // 2], out
+        if between is not None:
+            between()
+    return compiled, compile_s, times, out
 
 
-def measure(cfg: config_lib.Config, repeats: int) -> dict:
+def median(xs: list[float]) -> float:
+    return sorted(xs)[len(xs) // 2]
+
+
+def measure(cfg: config_lib.Config, repeats: int, loop_steps: int = 0) -> dict:
+    """The vmapped, scanned chunk's speed; with ``loop_steps``, also the per-seed Python loop's
+    (``PythonLoop``), timed in turns with the chunk (one chunk, then ``loop_steps`` loop steps per
+    seed, ``repeats`` times), so a host whose speed drifts (a shared CPU) slows both alike."""
     trainer = Trainer(cfg)
     check_memory(trainer, jax.devices()[0])
     state = trainer.init_all()
@@ -49,16 +60,36 @@ def measure(cfg: config_lib.Config, repeats: int) -> dict:
         s, metrics = jax.vmap(trainer.chunk)(s)
         return s, reduce_chunk(metrics)
 
+    loop, loop_times = (PythonLoop(cfg), []) if loop_steps else (None, [])
+    between = (lambda: loop_times.append(loop.run(loop_steps))) if loop else None
     run_chunk = jax.jit(run, donate_argnums=0)
-    compiled, compile_s, median, _ = compile_and_time(run_chunk, (state,), repeats)
+    compiled, compile_s, chunk_times, _ = compile_and_time(run_chunk, (state,), repeats, between)
+    chunk_s = median(chunk_times)
     memory = memory_per_seed(compiled, cfg.seeds)
-    return {
+    result = {
         "compile_s": compile_s,
-        "chunk_s_median": median,
-        "step_ms": 1e3 * median / cfg.chunk_steps,
-        "seed_steps_per_s": cfg.seeds * cfg.chunk_steps / median,
+        "chunk_s_median": chunk_s,
+        "step_ms": 1e3 * chunk_s / cfg.chunk_steps,
+        "seed_steps_per_s": cfg.seeds * cfg.chunk_steps / chunk_s,
+        "turns_seed_steps_per_s": [cfg.seeds * cfg.chunk_steps / t for t in chunk_times],
         **memory,
     }
+    if loop:
+        loop_s = median(loop_times)
+        loop_rate = cfg.seeds * loop_steps / loop_s
+        result["python_loop"] = {
+            "compile_s": loop.compile_s,
+            "steps_per_turn": loop_steps,
+            "step_ms": 1e3 * loop_s / loop_steps,
+            "seed_steps_per_s": loop_rate,
+            "turns_seed_steps_per_s": [cfg.seeds * loop_steps / t for t in loop_times],
+        }
+        result["speedup_over_python_loop"] = result["seed_steps_per_s"] / loop_rate
+        # Each turn's chunk against the loop steps right after it: the spread a drifting host leaves.
+        result["speedup_turns"] = [
+            (cfg.chunk_steps / c) / (loop_steps / lo) for c, lo in zip(chunk_times, loop_times, strict=True)
+        ]
+    return result
 
 
 def memory_per_seed(compiled, seeds: int) -> dict:
@@ -72,29 +103,28 @@ def memory_per_seed(compiled, seeds: int) -> dict:
     return {"state_mb_per_seed": state / seeds / 1e6, "temp_mb_per_seed": temp / seeds / 1e6}
 
 
-def measure_python_loop(cfg: config_lib.Config, steps: int) -> dict:
+class PythonLoop:
     """The same step written as most RL code runs it: one seed at a time, one jitted call per env
-    step from a Python loop (no vmap over seeds, no scan over steps)."""
-    trainer = Trainer(cfg)
-    step = jax.jit(trainer.step, donate_argnums=0)
-    every = trainer.init_all()
-    states = [jax.tree.map(lambda x, i=i: x[i], every) for i in range(cfg.seeds)]
-    del every
-    t0 = time.perf_counter()
-    states = [step(s)[0] for s in states]  # compile (once) and warm up
-    jax.block_until_ready(states)
-    compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        for i in range(cfg.seeds):
-            states[i], _ = step(states[i])
-    jax.block_until_ready(states)
-    elapsed = time.perf_counter() - t0
-    return {
-        "compile_s": compile_s,
-        "step_ms": 1e3 * elapsed / steps,
-        "seed_steps_per_s": cfg.seeds * steps / elapsed,
-    }
+    step from a Python loop (no vmap over seeds, no scan over steps). Built and warmed up (the
+    step compiled once) on construction."""
+
+    def __init__(self, cfg: config_lib.Config):
+        trainer = Trainer(cfg)
+        self.step = jax.jit(trainer.step, donate_argnums=0)
+        every = trainer.init_all()
+        states = [jax.tree.map(lambda x, i=i: x[i], every) for i in range(cfg.seeds)]
+        del every
+        t0 = time.perf_counter()
+        self.states = jax.block_until_ready([self.step(s)[0] for s in states])
+        self.compile_s = time.perf_counter() - t0
+
+    def run(self, steps: int) -> float:
+        """Seconds for ``steps`` env steps of every seed."""
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            self.states = [self.step(s)[0] for s in self.states]
+        jax.block_until_ready(self.states)
+        return time.perf_counter() - t0
 
 
 def cost(cfg: config_lib.Config) -> dict:
@@ -144,7 +174,7 @@ def main(argv=None) -> int:
         type=int,
         default=0,
         metavar="STEPS",
-        help="also time the per-seed Python-loop version for STEPS env steps per seed count",
+        help="also time the per-seed Python-loop version: STEPS env steps per seed after each timed chunk",
     )
     p.add_argument("--floor", action="store_true", help="also report XLA's cost analysis against the device")
     args = p.parse_args(argv)
@@ -167,7 +197,7 @@ def main(argv=None) -> int:
             buffer={"capacity": args.capacity},
         )
         try:
-            result = measure(cfg, args.repeats)
+            result = measure(cfg, args.repeats, args.python_loop)
         except config_lib.ConfigError as e:
             print(f"seeds={n}: skipped: {e}", file=sys.stderr)
             continue
@@ -187,10 +217,6 @@ def main(argv=None) -> int:
             "versions": versions(),
             **result,
         }
-        if args.python_loop:
-            loop = measure_python_loop(cfg, args.python_loop)
-            row["python_loop"] = loop
-            row["speedup_over_python_loop"] = result["seed_steps_per_s"] / loop["seed_steps_per_s"]
         if args.floor:
             work = cost(cfg)
             floor_s = max(
@@ -217,7 +243,8 @@ def main(argv=None) -> int:
         )
         if "python_loop" in r:
             loop, ratio = r["python_loop"]["seed_steps_per_s"], r["speedup_over_python_loop"]
-            line += f"   python loop {loop:,.0f} ({ratio:.1f}x)"
+            turns = r.get("speedup_turns", [ratio])
+            line += f"   python loop {loop:,.0f} ({ratio:.1f}x; turns {min(turns):.2f}x to {max(turns):.2f}x)"
         if "floor" in r:
             f = r["floor"]
             line += (

@@ -13,7 +13,7 @@ import throughput  # noqa: E402
 
 
 def test_throughput_rows_and_the_scaling_plot(tmp_path, capsys):
-    argv = ["--config", "tiny", "--seeds", "2", "--chunk", "4", "--repeats", "1", "--capacity", "256"]
+    argv = ["--config", "tiny", "--seeds", "2", "--chunk", "4", "--repeats", "2", "--capacity", "256"]
     assert throughput.main([*argv, "--python-loop", "2"]) == 0
     out = capsys.readouterr().out
     rows = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
@@ -22,6 +22,9 @@ def test_throughput_rows_and_the_scaling_plot(tmp_path, capsys):
         assert r["seed_steps_per_s"] > 0 and r["compile_s"] > 0
         assert r["state_mb_per_seed"] > 0 and r["temp_mb_per_seed"] >= 0
         assert r["python_loop"]["seed_steps_per_s"] > 0 and r["speedup_over_python_loop"] > 0
+        # The loop is timed in turns with the chunk: one pair of figures per timed chunk.
+        assert len(r["turns_seed_steps_per_s"]) == len(r["python_loop"]["turns_seed_steps_per_s"]) == 2
+        assert len(r["speedup_turns"]) == 2 and min(r["speedup_turns"]) > 0
 
     lines = tmp_path / "tp.jsonl"
     lines.write_text(out)
