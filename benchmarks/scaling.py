@@ -39,29 +39,34 @@ def main(argv=None) -> int:
     if not series:
         print("no full_training_step rows found", file=sys.stderr)
         return 1
-    fig, ax = plt.subplots(figsize=(10, 4.8))
-    # Distinct colours for up to 20 lines (the default cycle repeats after 10), one marker per device.
+    # One panel for GPUs and one for CPUs: their figures differ by 100x and would crowd one axis.
+    panels = [p for p in ("gpu", "cpu") if any((d == "cpu") == (p == "cpu") for _, d, _ in series)]
+    fig, axes = plt.subplots(1, len(panels), figsize=(8 * len(panels), 5.2), squeeze=False)
+    # Distinct colours for up to 20 lines per panel (the default cycle repeats after 10), one
+    # marker per device.
     colours = plt.get_cmap("tab20").colors
     devices = sorted({device for _, device, _ in series})
     markers = {device: "osD^vP*X"[i % 8] for i, device in enumerate(devices)}
-    for i, ((env, device, variant), points) in enumerate(sorted(series.items())):
-        seeds = sorted(points)
-        loop = variant == "per-seed Python loop"
-        ax.plot(
-            seeds,
-            [points[n] for n in seeds],
-            marker=markers.get(device, "o"),
-            color=colours[i % len(colours)],
-            linestyle="--" if loop else "-",
-            label=", ".join(x for x in (env, device, variant) if x),
-        )
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("seeds trained in parallel")
-    ax.set_ylabel("seed-steps per second (full training step)")
-    ax.set_title("arl-jax throughput against seed count")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))  # outside: lines cross
+    for ax, panel in zip(axes[0], panels, strict=True):
+        mine = sorted(k for k in series if (k[1] == "cpu") == (panel == "cpu"))
+        for i, (env, device, variant) in enumerate(mine):
+            points = series[(env, device, variant)]
+            seeds = sorted(points)
+            ax.plot(
+                seeds,
+                [points[n] for n in seeds],
+                marker=markers.get(device, "o"),
+                color=colours[i % len(colours)],
+                linestyle="--" if variant == "per-seed Python loop" else "-",
+                label=", ".join(x for x in (env, device, variant) if x),
+            )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("seeds trained in parallel")
+        ax.set_ylabel("seed-steps per second (full training step)")
+        ax.set_title(f"arl-jax throughput against seed count: {panel.upper()}")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.14), ncol=2)  # below: lines cross
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
     print(args.out)
