@@ -1,13 +1,23 @@
 #!/usr/bin/env bash
 # Every GPU figure of the open issues on one GPU (device time is scarce): throughput benchmarks
 # first, each alone and under its own time limit (bench1 at most 570 s, bench2 at most 280 s),
-# then all training runs at once for TRAIN_S seconds.
-#   bash benchmarks/gpu_evidence.sh OUT_DIR TRAIN_S [all|bench|bench1|bench2|train]
+# then all training runs at once for TRAIN_S seconds; or (learn) one run of ours on maze2d_2way
+# alone on the card for TRAIN_S seconds, long enough to learn at the paper's settings.
+#   bash benchmarks/gpu_evidence.sh OUT_DIR TRAIN_S [all|bench|bench1|bench2|train|learn]
 set -uo pipefail
 out=${1:?out dir}; train_s=${2:?seconds of training}; part=${3:-all}
 export PYTHONUNBUFFERED=1
 mkdir -p "$out"
-case $part in all|bench|bench1|bench2|train) ;; *) echo "unknown part: $part" >&2; exit 2;; esac
+case $part in all|bench|bench1|bench2|train|learn) ;; *) echo "unknown part: $part" >&2; exit 2;; esac
+sets=(--set checkpoint.buffers=false --set checkpoint.every=100000000)
+if [ "$part" = learn ]; then
+  # Alone on one card a 10-seed maze2d run does about 8,700 seed-steps/s (benchmarks/RESULTS.md):
+  # 550 s reach roughly 400,000 steps per seed. SIGINT at the end: it saves, evaluates, logs.
+  timeout -s INT "$train_s" python -m arl_jax.train --env maze2d_2way --method ours --seeds 10 \
+    --steps 1000000 --set eval_every=20000 "${sets[@]}" --out "$out/maze2d_2way_ours" --no-progress \
+    > "$out/maze2d_2way_ours.log" 2>&1
+  exit 0
+fi
 if [ "$part" != train ]; then
 # Each row has its own time limit, so one that hangs or runs long costs only its own; the rows
 # come in the order of what is still unmeasured (benchmarks/RESULTS.md), and every line they print
@@ -41,7 +51,6 @@ fi
 [ "$part" != all ] && [ "$part" != train ] && exit 0
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 source "$(dirname "$0")/start_mps.sh"
-sets=(--set checkpoint.buffers=false --set checkpoint.every=100000000)
 # The ant's evaluation episodes are 2,000 steps: 10 per seed, not 100, so a short run evaluates
 # often (and a stop evaluates the step it stopped at).
 for spec in "antmaze_4way 2000 10" "dclaw_pose 2000 100"; do
