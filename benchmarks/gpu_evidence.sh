@@ -36,7 +36,7 @@ fi
 if [ "$part" != bench1 ]; then
   row 60 python $tp --env maze2d_1way --seeds 10 --chunk 200 --repeats 3 --capacity 100000 --set stack_roles=false
   # XLA's CUDA graphs (command buffers) around the scan's loop body: fewer kernel launches.
-    row 60 env XLA_FLAGS=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE \
+  row 60 env XLA_FLAGS=--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE \
     python $tp --env maze2d_1way --seeds 10 --chunk 200 --repeats 3 --capacity 100000
   # The bfloat16 opt-in (its learning effect: benchmarks/RESULTS.md, CPU preset).
   row 60 python $tp --env maze2d_1way --seeds 10,100 --chunk 200 --repeats 3 --capacity 100000 \

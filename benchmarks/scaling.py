@@ -39,8 +39,12 @@ def main(argv=None) -> int:
     if not series:
         print("no full_training_step rows found", file=sys.stderr)
         return 1
+
     # One panel for GPUs and one for CPUs: their figures differ by 100x and would crowd one axis.
-    panels = [p for p in ("gpu", "cpu") if any((d == "cpu") == (p == "cpu") for _, d, _ in series)]
+    def panel_of(device: str) -> str:
+        return "cpu" if device == "cpu" else "gpu"
+
+    panels = [p for p in ("gpu", "cpu") if any(panel_of(d) == p for _, d, _ in series)]
     fig, axes = plt.subplots(1, len(panels), figsize=(8 * len(panels), 5.2), squeeze=False)
     # Distinct colours for up to 20 lines per panel (the default cycle repeats after 10), one
     # marker per device.
@@ -48,7 +52,7 @@ def main(argv=None) -> int:
     devices = sorted({device for _, device, _ in series})
     markers = {device: "osD^vP*X"[i % 8] for i, device in enumerate(devices)}
     for ax, panel in zip(axes[0], panels, strict=True):
-        mine = sorted(k for k in series if (k[1] == "cpu") == (panel == "cpu"))
+        mine = sorted(k for k in series if panel_of(k[1]) == panel)
         for i, (env, device, variant) in enumerate(mine):
             points = series[(env, device, variant)]
             seeds = sorted(points)

@@ -60,7 +60,8 @@ def measure(cfg: config_lib.Config, repeats: int, loop_steps: int = 0) -> dict:
         s, metrics = jax.vmap(trainer.chunk)(s)
         return s, reduce_chunk(metrics)
 
-    loop, loop_times = (PythonLoop(cfg), []) if loop_steps else (None, [])
+    loop = PythonLoop(cfg) if loop_steps else None
+    loop_times = []
     between = (lambda: loop_times.append(loop.run(loop_steps))) if loop else None
     run_chunk = jax.jit(run, donate_argnums=0)
     compiled, compile_s, chunk_times, _ = compile_and_time(run_chunk, (state,), repeats, between)
@@ -77,18 +78,18 @@ def measure(cfg: config_lib.Config, repeats: int, loop_steps: int = 0) -> dict:
     if loop:
         loop_s = median(loop_times)
         loop_rate = cfg.seeds * loop_steps / loop_s
+        loop_rates = [cfg.seeds * loop_steps / t for t in loop_times]
         result["python_loop"] = {
             "compile_s": loop.compile_s,
             "steps_per_turn": loop_steps,
             "step_ms": 1e3 * loop_s / loop_steps,
             "seed_steps_per_s": loop_rate,
-            "turns_seed_steps_per_s": [cfg.seeds * loop_steps / t for t in loop_times],
+            "turns_seed_steps_per_s": loop_rates,
         }
         result["speedup_over_python_loop"] = result["seed_steps_per_s"] / loop_rate
         # Each turn's chunk against the loop steps right after it: the spread a drifting host leaves.
-        result["speedup_turns"] = [
-            (cfg.chunk_steps / c) / (loop_steps / lo) for c, lo in zip(chunk_times, loop_times, strict=True)
-        ]
+        chunk_rates = result["turns_seed_steps_per_s"]
+        result["speedup_turns"] = [c / lo for c, lo in zip(chunk_rates, loop_rates, strict=True)]
     return result
 
 
