@@ -19,6 +19,7 @@ from typing import Any
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 COMPUTE_DTYPES = ("float32", "bfloat16")
+TRIAL_ENDS = ("horizon", "first_success")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,9 +40,10 @@ class SACConfig:
     """Target smoothing coefficient (the target is updated every gradient step)."""
     alpha: float = 0.4
     """Entropy temperature (fixed, as in the paper's Table I)."""
-    entropy_backup: bool = True
-    """Put the entropy bonus in the critic's target. Off for the forward policy: with a terminal on
-    success and alpha 0.4 it makes never reaching the goal worth ~alpha*H/(1-gamma) >> 1."""
+    entropy_backup: bool | None = None
+    """Put SAC's entropy bonus in the critic's target. Unset: standard SAC (on), except where the
+    method or the trial's end needs a plain critic: LNT's reset critic (its abort threshold is a
+    plain value) and the forward critic under curriculum.trial_end=first_success."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,7 +86,12 @@ class CurriculumConfig:
     reset_steps: int | None = None
     """T_reset, the longest reset phase; unset means the env's episode horizon."""
     forward_steps: int | None = None
-    """T_forward, the longest forward phase (a trial); unset means the env's episode horizon."""
+    """T_forward, the length of a forward phase (a trial); unset means the env's episode horizon."""
+    trial_end: str = "horizon"
+    """How a trial ends. horizon (Algorithm 1): after exactly T_forward steps; the task reward
+    1(s' in G) is paid on every step, no transition is terminal, and the outcome is whether the
+    last state is in the goal. first_success (an earlier reading, kept for comparison): at the
+    first step in the goal, terminal there, and no entropy term in the forward critic's target."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,7 +162,7 @@ class Config:
     """Dtype of every network's matmuls and activations: float32, or bfloat16 (opt-in: changes
     results; parameters, Adam moments, targets and losses stay float32). Its effect on learning and
     speed: benchmarks/RESULTS.md."""
-    forward: SACConfig = SACConfig(learning_rate=1e-4, entropy_backup=False)
+    forward: SACConfig = SACConfig(learning_rate=1e-4)
     """Forward policy (sparse task reward)."""
     reset: SACConfig = SACConfig(learning_rate=3e-5)
     """Reset policy (RND novelty reward)."""
@@ -348,6 +355,10 @@ def validate(cfg: Config) -> None:
         f"compute_dtype must be one of {', '.join(COMPUTE_DTYPES)}, got {cfg.compute_dtype!r}",
     )
     c = cfg.curriculum
+    need(
+        c.trial_end in TRIAL_ENDS,
+        f"curriculum.trial_end must be one of {', '.join(TRIAL_ENDS)}, got {c.trial_end!r}",
+    )
     for lambda1, lambda2 in lambda_groups(c):
         check_lambdas(lambda1, lambda2)
     need(0.0 <= cfg.lnt.safety <= 1.0, f"lnt.safety must lie in [0, 1], got {cfg.lnt.safety}")

@@ -14,6 +14,9 @@ traced signals, so one compiled step serves every seed.
 | reset_rl | at once (no reset phase) | after every trial, to the initial state | - |
 | oracle_rl | at once (no reset phase) | after every trial, to a uniform valid state | - |
 | lnt | back in the initial region, or attempts x T_reset steps | if not back by then | in region - 1 |
+
+A trial (the forward phase) is the same for every method: T_forward steps, or fewer where LNT
+aborts it (curriculum.trial_end=first_success also ends it at the first step in the goal).
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ class Rule:
     manual_reset_to: str = "initial"  # "initial" or "valid"
     has_reset_phase: bool = True
     uses_reset_q: bool = False  # abort_forward reads Q_reset(s, a) (computed only if so)
+    plain_reset_critic: bool = False  # the reset critic learns values without SAC's entropy term
 
     def reset_phase_limit(self, reset_steps: int, lnt_attempts: int) -> int:
         """The most steps one reset phase may take."""
@@ -101,6 +105,9 @@ class Episodic(Rule):
 class LNT(Rule):
     reset_reward: str = "initial_region"
     uses_reset_q: bool = True
+    # q_min is a fraction of the plain return of never getting back (-sum of discount^t): a soft
+    # critic's values carry alpha * entropy per step and never fall that low.
+    plain_reset_critic: bool = True
 
     def reset_phase_limit(self, reset_steps: int, lnt_attempts: int) -> int:
         return reset_steps * lnt_attempts

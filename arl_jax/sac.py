@@ -46,8 +46,12 @@ class SACState:
 class SAC:
     """Static parts of one SAC learner (networks, optimisers, hyperparameters)."""
 
-    def __init__(self, obs_size: int, action_size: int, cfg: SACConfig, dtype=jnp.float32):
+    def __init__(
+        self, obs_size: int, action_size: int, cfg: SACConfig, dtype=jnp.float32, entropy_backup: bool = True
+    ):
+        """``entropy_backup`` applies where ``cfg.entropy_backup`` is unset (the caller's default)."""
         self.cfg = cfg
+        self.entropy_backup = entropy_backup if cfg.entropy_backup is None else cfg.entropy_backup
         self.obs_size = obs_size
         self.action_size = action_size
         self.actor = Actor(cfg.hidden_sizes, action_size, dtype)
@@ -62,7 +66,7 @@ class SAC:
             alpha=jnp.float32(cfg.alpha),
             discount=jnp.float32(cfg.discount),
             tau=jnp.float32(cfg.tau),
-            entropy_backup=jnp.float32(cfg.entropy_backup),
+            entropy_backup=jnp.float32(self.entropy_backup),
         )
 
     def init(self, key: jax.Array) -> SACState:

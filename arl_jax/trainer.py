@@ -86,8 +86,13 @@ class Trainer:
         self.derived = derived(cfg, self.env.max_episode_steps)
         obs_size, act_size = self.env.observation_size, self.env.action_size
         dtype = jnp.dtype(cfg.compute_dtype)
-        self.forward_sac = SAC(obs_size, act_size, cfg.forward, dtype)
-        self.reset_sac = SAC(obs_size, act_size, cfg.reset, dtype)
+        # Algorithm 1's trials never end in a terminal, so the forward critic is standard SAC's;
+        # the first-success trial's terminal at the goal would make avoiding it pay alpha * H per step.
+        self.fixed_length_trials = cfg.curriculum.trial_end == "horizon"
+        self.forward_sac = SAC(obs_size, act_size, cfg.forward, dtype, entropy_backup=self.fixed_length_trials)
+        self.reset_sac = SAC(
+            obs_size, act_size, cfg.reset, dtype, entropy_backup=not self.rule.plain_reset_critic
+        )
         self.rnd = RND(obs_size, cfg.rnd, dtype)
         self.disc = Discriminator(obs_size, act_size, cfg.disc, dtype)
         # Both roles' learners have the same shapes and Adam settings, so one update serves both.
@@ -217,7 +222,7 @@ class Trainer:
 
         next_env = env.step(state.env, action)
         finite = env.is_finite(next_env)
-        success = env.success(next_env) & finite
+        success = env.success(next_env) & finite  # s' in G: the task reward of this step
         next_obs = jnp.where(finite, next_env.obs, obs)
         wrote_forward = forward_now & finite
         wrote_reset = ~forward_now & finite
@@ -229,9 +234,11 @@ class Trainer:
             intrinsic = env.in_initial_region(next_env).astype(jnp.float32) - 1.0
         trial_start = jnp.where(trial_begins, state.forward_buffer.ptr, cur.trial_start)
         task_reward = success.astype(jnp.float32)
+        # Algorithm 1's trials have no terminal: reaching the goal is not the end of the task.
+        terminal = jnp.float32(0.0) if self.fixed_length_trials else task_reward
         forward_buffer = buffer_lib.add(
             state.forward_buffer,
-            Transition(obs, forward_action, task_reward, next_obs, task_reward),
+            Transition(obs, forward_action, task_reward, next_obs, terminal),
             cur.trial,
             wrote_forward,
         )
@@ -242,16 +249,21 @@ class Trainer:
             wrote_reset,
         )
 
-        # Trial end: relabel all its transitions with its outcome (the self-supervised labels).
+        # Trial end: after T_forward steps (Algorithm 1), or on an abort or blown-up physics. Its
+        # outcome c_T is whether its last state is in the goal; every transition of the trial is
+        # relabeled with it (the discriminator's self-supervised labels).
         trial_length = forward_steps_before + wrote_forward.astype(jnp.int32)
-        trial_ends = (forward_now & (success | (trial_length >= der.forward_steps) | ~finite)) | abort
+        time_up = trial_length >= der.forward_steps
+        ends_here = time_up if self.fixed_length_trials else time_up | success
+        trial_ends = (forward_now & (ends_here | ~finite)) | abort
+        outcome = forward_now & success
         forward_buffer = buffer_lib.relabel(
-            forward_buffer, trial_start, trial_length, success, trial_ends, der.forward_steps
+            forward_buffer, trial_start, trial_length, outcome, trial_ends, der.forward_steps
         )
 
         # Manual resets (counted in MR); a non-finite state is reset too, but counted apart.
         reset_steps_after = reset_steps_before + (~forward_now).astype(jnp.int32)
-        manual = (trial_ends & finite & rule.manual_reset_after_trial(success)) | (
+        manual = (trial_ends & finite & rule.manual_reset_after_trial(outcome)) | (
             wrote_reset
             & rule.manual_reset_after_reset_step(
                 reset_steps_after, env.in_initial_region(next_env), self.max_reset_steps
@@ -273,7 +285,7 @@ class Trainer:
         counters = Counters(
             env_steps=cnt.env_steps + 1,
             trials=cnt.trials + trial_ends.astype(jnp.int32),
-            successes=cnt.successes + (trial_ends & success).astype(jnp.int32),
+            successes=cnt.successes + (trial_ends & outcome).astype(jnp.int32),
             manual_resets=cnt.manual_resets + manual.astype(jnp.int32),
             nonfinite_resets=cnt.nonfinite_resets + (~finite).astype(jnp.int32),
             reset_steps=cnt.reset_steps + (~forward_now).astype(jnp.int32),
@@ -335,7 +347,8 @@ class Trainer:
             "curriculum/forward_fraction": forward_now.astype(jnp.float32),
             "curriculum/reset_fraction": (~forward_now).astype(jnp.float32),
             "curriculum/disc_prob": jnp.where(in_reset, disc_prob, nan),
-            "curriculum/trial_success": jnp.where(trial_ends, success.astype(jnp.float32), nan),
+            "curriculum/trial_success": jnp.where(trial_ends, outcome.astype(jnp.float32), nan),
+            "curriculum/trial_aborted": jnp.where(trial_ends, abort.astype(jnp.float32), nan),
             "curriculum/trial_length": jnp.where(trial_ends, trial_length.astype(jnp.float32), nan),
             "curriculum/reset_length": jnp.where(trial_begins, reset_steps_before.astype(jnp.float32), nan),
             "curriculum/abort": jnp.where(in_reset, nan, abort.astype(jnp.float32)),

@@ -121,8 +121,10 @@ class AntMaze(MazeTask):
       linear and angular velocity, then the eight joint velocities), as D4RL's antmaze.
     Action ``[8]``: torques in [-1, 1] (x 30 N m) on hip 1, ankle 1, ..., hip 4, ankle 4; values
       outside are clipped.
-    Reward: 1.0 when ``success``, else 0.0 (sparse). ``success``: the torso's (x, y) is within
-      0.5 m of the goal cell's centre.
+    Reward: 1.0 on every step whose resulting state is a ``success``, else 0.0 (sparse).
+      ``success``: the torso's (x, y) is within 0.5 m of the goal cell's centre. Nothing
+      terminates: in training a trial runs its T_forward steps and succeeds if its last state is a
+      success; in evaluation an episode ends at the first success.
     Time step: 0.05 s per env step (5 physics steps of 0.01 s), brax's ant: MJX's one-iteration
       Newton solver is tuned and tested at 0.01 s, and D4RL's 0.02 s RK4 step has no counterpart
       in MJX's solver settings that stays stable under contact. Episode horizon: 2,000 steps

@@ -172,7 +172,10 @@ class DClawPose(_Claw):
     Action ``[9]``: normalised joint targets in [-1, 1], mapped to the joint ranges (base +-0.48,
       middle +-pi/3, distal +-pi/2 rad), clipped to them, and moved at most 2*pi/3 rad/s x 0.05 s
       from the current position (ROBEL's rate limit); position actuators with kp 2 track them.
-    Reward: 1.0 when ``success``, else 0.0. ``success``: mean absolute joint error below 10 degrees.
+    Reward: 1.0 on every step whose resulting state is a ``success``, else 0.0. ``success``: mean
+      absolute joint error below 10 degrees. Nothing terminates: in training a trial runs its
+      T_forward steps and succeeds if the claw is at the pose at its last step; in evaluation an
+      episode ends at the first success.
     Time step: 0.05 s (20 physics steps of 2.5 ms). Episode horizon: 80 steps.
     ``sample_valid_state``: joint positions uniform in range, the middle joints bending outward
       only ([-pi/3, 0]), at rest; last action zero. ``sample_initial_state``: ROBEL's reset pose
@@ -235,7 +238,10 @@ class DClawTurn(_Claw):
     Observation ``[21]``: claw joint positions (9, rad), cos and sin of the valve angle, the last
       action (9), and the wrapped angle error wrap(pi - valve angle) (rad).
     Action ``[9]``: as dclaw_pose, with the rate limit over 0.1 s.
-    Reward: 1.0 when ``success``, else 0.0. ``success``: |wrapped error| below 0.1 rad.
+    Reward: 1.0 on every step whose resulting state is a ``success``, else 0.0. ``success``:
+      |wrapped error| below 0.1 rad. Nothing terminates: in training a trial runs its T_forward
+      steps and succeeds if the valve is at the target at its last step; in evaluation an episode
+      ends at the first success.
     Time step: 0.1 s (40 physics steps of 2.5 ms). Episode horizon: 40 steps.
     ``sample_valid_state``: valve angle uniform in [-pi, pi), the claw at its reset pose, at rest.
       ``sample_initial_state``: valve at 0, claw at the reset pose. ``in_initial_region``: the

@@ -73,8 +73,11 @@ class Maze2d(MazeTask):
       centred at x = col, y = n_rows - 1 - row (1 m cells, row 0 on top).
     Action ``[2]``: force commands in [-1, 1] on x and y (gear 100, so up to
       100 N); values outside are clipped.
-    Reward: 1.0 when ``success``, else 0.0 (sparse). ``success``: the ball's
-      centre is within 0.5 m of the goal cell's centre.
+    Reward: 1.0 on every step whose resulting state is a ``success``, else 0.0
+      (sparse, as D4RL's sparse maze2d). ``success``: the ball's centre is within 0.5 m of the goal
+      cell's centre. Nothing terminates: in training a trial runs its T_forward steps (default the
+      horizon) and succeeds if its last state is a success; in evaluation an episode ends at the
+      first success (AS counts the steps to it, the horizon on failure).
     Time step: 0.01 s, one physics step per env step; velocity is clipped to
       [-5, 5] m/s after each step, as D4RL does. Episode horizon: 500 steps.
     ``sample_valid_state``: a uniformly chosen free cell (goal included) plus

@@ -12,9 +12,9 @@ from arl_jax.trainer import Trainer
 T_RESET, T_FORWARD = 5, 7
 
 
-def make(method="ours", *overrides, warmup=10000):
+def make(method="ours", *overrides, warmup=10000, env=None):
     """A jitted single-seed step and its initial state. A long warm-up means random actions and no
-    updates, so learners stay as a test sets them."""
+    updates, so learners stay as a test sets them; ``env`` replaces the config's env."""
     cfg = config_lib.load(
         "tiny",
         [
@@ -26,7 +26,7 @@ def make(method="ours", *overrides, warmup=10000):
             *overrides,
         ],
     )
-    trainer = Trainer(cfg)
+    trainer = Trainer(cfg, env)
     return trainer, jax.jit(trainer.step), trainer.init(jax.random.PRNGKey(0))
 
 

@@ -10,9 +10,9 @@ from arl_jax.trainer import RESET
 def test_reset_rl_counts_every_episode_success_included():
     trainer, step, state = make("reset_rl")
     state = state.replace(env=trainer.env.at_rest(trainer.env.goal_xy))
-    state, m = run_steps(step, state, 1 + 2 * T_FORWARD)
+    state, m = run_steps(step, state, 3 * T_FORWARD)
     assert m["curriculum/forward_fraction"].min() == 1.0  # no reset phase at all
-    assert m["curriculum/trial_success"][0] == 1.0  # a success ...
+    assert m["curriculum/trial_success"][T_FORWARD - 1] == 1.0  # a success ...
     assert int(state.counters.trials) == 3 and int(state.counters.manual_resets) == 3  # ... is counted too
     xy = np.asarray(state.env.obs[:2])
     assert np.abs(xy - np.asarray(trainer.env.initial_xy)).max() <= 0.1 + 1e-6

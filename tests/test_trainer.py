@@ -59,14 +59,13 @@ def test_in_band_hands_over_at_once(phase_trainer):
     assert int(state.curriculum.phase) == FORWARD and int(state.curriculum.phase_steps) == 2
 
 
-def test_success_ends_the_trial_without_a_manual_reset(phase_trainer):
+def test_a_trial_that_ends_in_the_goal_needs_no_manual_reset(phase_trainer):
     trainer, step, state = phase_trainer
     state = with_constant_disc(state, 0.0)
     state = state.replace(env=trainer.env.at_rest(trainer.env.goal_xy))
-    state, m = run_steps(step, state, 1)
-    assert m["curriculum/trial_success"][0] == 1.0 and m["curriculum/trial_length"][0] == 1
+    state, m = run_steps(step, state, T_FORWARD)  # random pushes for 0.07 s move it < 0.1 m
+    assert m["curriculum/trial_success"][-1] == 1.0 and m["curriculum/trial_length"][-1] == T_FORWARD
     assert int(state.counters.manual_resets) == 0 and int(state.counters.successes) == 1
-    assert float(state.forward_buffer.label[0]) == 1.0 and float(state.forward_buffer.terminal[0]) == 1.0
     # The next reset phase starts where the forward phase ended: at the goal.
     assert int(state.curriculum.phase) == RESET
     assert float(jnp.linalg.norm(state.env.obs[:2] - trainer.env.goal_xy)) < 0.5

@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# One training run at the paper's settings that outlasts a GPU command (10 minutes): the first call
+# starts it, each later call on the same warm machine resumes it from the checkpoint the last call
+# saved. Every call stops the run itself (SIGINT: it saves, evaluates the step it stopped at and
+# logs it) BUDGET seconds after the call began, then copies the run's log, metrics and config to
+# COPY_DIR, so what the run learned so far is kept even if the machine goes.
+#   bash benchmarks/paper_run.sh RUN_DIR BUDGET_S COPY_DIR [python -m arl_jax.train arguments]
+# The train arguments are read on the first call only; a resumed run keeps its saved config.
+set -uo pipefail
+run=${1:?run directory}; budget=${2:?seconds for this call}; copy=${3:?directory to copy logs to}
+shift 3
+export PYTHONUNBUFFERED=1
+mkdir -p "$copy" "$(dirname "$run")"
+if compgen -G "$run/checkpoints/[0-9]*" > /dev/null; then
+  args=(--resume "$run")
+else
+  args=(--out "$run" "$@")
+fi
+left=$((budget - SECONDS))
+echo "== $(date -u +%FT%TZ) python -m arl_jax.train ${args[*]} (stops in ${left} s)" >> "$run.log"
+timeout -k 30 -s INT "$left" python -m arl_jax.train "${args[@]}" --no-progress >> "$run.log" 2>&1
+echo "== exit $? after ${SECONDS} s" >> "$run.log"
+cp "$run.log" "$copy/"
+for f in metrics.jsonl config.json; do [ -f "$run/$f" ] && cp "$run/$f" "$copy/"; done
+tail -n 5 "$run.log"

@@ -1,0 +1,127 @@
+"""Algorithm 1's forward phase: a trial lasts T_forward steps, pays 1(s' in G) on every step, has no
+terminal, and its outcome (the label of all its transitions, and whether a manual reset follows) is
+whether its last state is in the goal."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from stepping import T_FORWARD, make, run_steps
+from test_trainer import with_constant_disc
+
+from arl_jax import config as config_lib
+from arl_jax.trainer import RESET, Trainer
+from envs import EnvState
+from envs.maze2d import Maze2d
+
+
+class Coasting(Maze2d):
+    """maze2d_1way in which actions push nothing: the ball coasts, so a test chooses its path."""
+
+    def _ctrl(self, action):
+        return jnp.zeros_like(action)
+
+
+@pytest.fixture(scope="module")
+def coasting():
+    trainer, step, state = make("ours", env=Coasting("1way"))
+    return trainer, step, with_constant_disc(state, 0.0)  # C = 0.5: every reset phase hands over at once
+
+
+def moving(trainer, state, distance, speed):
+    """The ball ``distance`` m to the right of the goal's centre (into the free cell next to it), moving
+    right at ``speed`` m/s (left if negative)."""
+    goal = np.asarray(trainer.env.goal_xy)
+    qpos = jnp.asarray([goal[0] + distance, goal[1]], jnp.float32)
+    return state.replace(env=trainer.env.set_state(qpos, jnp.asarray([speed, 0.0], jnp.float32)))
+
+
+def test_a_trial_in_the_goal_lasts_t_forward_steps_and_pays_every_one(coasting):
+    trainer, step, state = coasting
+    state, m = run_steps(step, moving(trainer, state, 0.0, 0.0), T_FORWARD)
+    np.testing.assert_array_equal(m["train/reward"], 1.0)
+    np.testing.assert_array_equal(m["curriculum/trial_length"][-1], T_FORWARD)
+    assert np.isnan(m["curriculum/trial_length"][:-1]).all()  # reaching the goal ended nothing
+    fb = state.forward_buffer
+    np.testing.assert_array_equal(fb.reward[:T_FORWARD], 1.0)
+    np.testing.assert_array_equal(fb.terminal[:T_FORWARD], 0.0)
+    np.testing.assert_array_equal(fb.label[:T_FORWARD], 1.0)
+    assert int(state.counters.successes) == 1 and int(state.counters.manual_resets) == 0
+    assert int(state.curriculum.phase) == RESET  # the next reset phase starts at the goal
+
+
+def test_leaving_the_goal_before_the_end_is_a_failed_trial(coasting):
+    trainer, step, state = coasting
+    # 0.32 m out at 5 m/s: in the goal for three steps, out of it (> 0.5 m) from the fourth on.
+    state, m = run_steps(step, moving(trainer, state, 0.32, 5.0), T_FORWARD)
+    np.testing.assert_array_equal(m["train/reward"], [1, 1, 1, 0, 0, 0, 0])
+    np.testing.assert_array_equal(state.forward_buffer.label[:T_FORWARD], 0.0)
+    assert m["curriculum/trial_success"][-1] == 0.0
+    assert int(state.counters.manual_resets) == 1 and int(state.counters.successes) == 0
+
+
+def test_arriving_at_the_last_step_is_a_successful_trial(coasting):
+    trainer, step, state = coasting
+    # 0.82 m out, coming back at 5 m/s: inside the goal only at the seventh (last) step.
+    state, m = run_steps(step, moving(trainer, state, 0.82, -5.0), T_FORWARD)
+    np.testing.assert_array_equal(m["train/reward"], [0, 0, 0, 0, 0, 0, 1])
+    np.testing.assert_array_equal(state.forward_buffer.label[:T_FORWARD], 1.0)
+    assert int(state.counters.manual_resets) == 0 and int(state.counters.successes) == 1
+
+
+def test_first_success_trials_end_at_the_goal_with_a_terminal():
+    trainer, step, state = make("ours", "curriculum.trial_end=first_success")
+    state = with_constant_disc(state, 0.0).replace(env=trainer.env.at_rest(trainer.env.goal_xy))
+    state, m = run_steps(step, state, 1)
+    assert m["curriculum/trial_success"][0] == 1.0 and m["curriculum/trial_length"][0] == 1
+    assert int(state.counters.manual_resets) == 0 and int(state.counters.successes) == 1
+    assert float(state.forward_buffer.label[0]) == 1.0 and float(state.forward_buffer.terminal[0]) == 1.0
+    assert float(trainer.forward_sac.hyper().entropy_backup) == 0.0
+
+
+def test_critics_keep_the_entropy_term_except_lnt_reset_and_first_success():
+    def backups(*overrides):
+        t = Trainer(config_lib.load("tiny", list(overrides)))
+        return float(t.forward_sac.hyper().entropy_backup), float(t.reset_sac.hyper().entropy_backup)
+
+    assert backups() == (1.0, 1.0)
+    assert backups("method=lnt") == (1.0, 0.0)
+    assert backups("curriculum.trial_end=first_success") == (0.0, 1.0)
+    assert backups("forward.entropy_backup=false", "method=lnt", "reset.entropy_backup=true") == (0.0, 1.0)
+    with pytest.raises(config_lib.ConfigError, match="trial_end must be one of horizon, first_success"):
+        config_lib.load("tiny", ["curriculum.trial_end=never"])
+
+
+def _run(method, *overrides, chunks=4):
+    trainer = Trainer(config_lib.load("tiny", [f"method={method}", *overrides]))
+    chunk = jax.jit(jax.vmap(trainer.chunk))
+    state, history = trainer.init_all(), []
+    for _ in range(chunks):
+        state, metrics = chunk(state)
+        history.append(jax.device_get(metrics))
+    return trainer, state, {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
+
+
+def test_forward_transitions_of_a_training_run():
+    trainer, state, m = _run("ours")
+    lengths = m["curriculum/trial_length"]
+    assert (~np.isnan(lengths)).sum() >= 4
+    np.testing.assert_array_equal(lengths[~np.isnan(lengths)], trainer.derived.forward_steps)
+    fb = state.forward_buffer
+    for i in range(trainer.n_seeds):
+        n = int(fb.size[i])
+        np.testing.assert_array_equal(fb.terminal[i, :n], 0.0)
+        in_goal = trainer.env.success(EnvState(data=None, obs=fb.next_obs[i, :n]))  # reads obs alone
+        np.testing.assert_array_equal(fb.reward[i, :n], np.asarray(in_goal, np.float32))
+        # Each finished trial's label is the reward of its last transition: 1(s_T in G).
+        for trial in np.unique(fb.trial[i, :n]):
+            rows = np.flatnonzero(fb.trial[i, :n] == trial)
+            if fb.label[i, rows[0]] >= 0:
+                np.testing.assert_array_equal(fb.label[i, rows], fb.reward[i, rows[-1]])
+
+
+def test_reset_rl_resets_once_per_t_forward_steps():
+    trainer, state, _ = _run("reset_rl")
+    steps = np.asarray(state.counters.env_steps)
+    np.testing.assert_array_equal(state.counters.manual_resets, steps // trainer.derived.forward_steps)
+    np.testing.assert_array_equal(state.counters.trials, steps // trainer.derived.forward_steps)
