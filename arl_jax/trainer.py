@@ -89,7 +89,9 @@ class Trainer:
         # Algorithm 1's trials never end in a terminal, so the forward critic is standard SAC's;
         # the first-success trial's terminal at the goal would make avoiding it pay alpha * H per step.
         self.fixed_length_trials = cfg.curriculum.trial_end == "horizon"
-        self.forward_sac = SAC(obs_size, act_size, cfg.forward, dtype, entropy_backup=self.fixed_length_trials)
+        self.forward_sac = SAC(
+            obs_size, act_size, cfg.forward, dtype, entropy_backup=self.fixed_length_trials
+        )
         self.reset_sac = SAC(
             obs_size, act_size, cfg.reset, dtype, entropy_backup=not self.rule.plain_reset_critic
         )

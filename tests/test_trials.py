@@ -125,3 +125,17 @@ def test_reset_rl_resets_once_per_t_forward_steps():
     steps = np.asarray(state.counters.env_steps)
     np.testing.assert_array_equal(state.counters.manual_resets, steps // trainer.derived.forward_steps)
     np.testing.assert_array_equal(state.counters.trials, steps // trainer.derived.forward_steps)
+
+
+def test_lnt_aborts_once_its_plain_reset_critic_has_learned_that_home_is_far():
+    # A short horizon (discount 0.8) and fast critics, so values settle within a few hundred steps:
+    # away from home the reward is -1 per step, the plain value -1 / (1 - 0.8) = -5, below
+    # q_min = -0.7 * sum_{t < 50} 0.8^t = -3.5. A soft critic's values carry +alpha * H per step
+    # (about -2.8 here) and stay above it.
+    overrides = ["reset.discount=0.8", "reset.tau=0.1", "reset.learning_rate=1e-3", "steps=800"]
+    trainer, state, m = _run("lnt", *overrides, "buffer.capacity=800", chunks=8)
+    assert trainer.q_min == pytest.approx(-3.5, abs=1e-3)
+    aborted = m["curriculum/trial_aborted"][:, 300:]
+    assert np.nansum(m["curriculum/abort"][:, 300:]) >= 10 and np.nanmean(aborted) > 0.2
+    assert np.nanmean(m["reset/q"][:, 300:]) < trainer.q_min
+    np.testing.assert_array_equal(state.counters.manual_resets < state.counters.trials, True)
