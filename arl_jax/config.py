@@ -20,6 +20,7 @@ from typing import Any
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 COMPUTE_DTYPES = ("float32", "bfloat16")
 TRIAL_ENDS = ("horizon", "first_success")
+REWARD_SCALES = ("recent", "all_time", "raw")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +57,13 @@ class RNDConfig:
     """Output size k of f(s) and f_hat(s)."""
     learning_rate: float = 1e-4
     """Adam learning rate of the predictor."""
+    reward_scale: str = "recent"
+    """The reset reward is the prediction error divided by the standard deviation of the errors of
+    the last std_window reset steps (recent), of every reset step so far (all_time: falls ~1e4x
+    below SAC's entropy term within 400k steps at the paper's sizes, so the reset policy stops
+    exploring), or the error as it is (raw: the paper's formula; as small at those sizes)."""
+    std_window: int = 1_000
+    """Reset steps the recent standard deviation averages over (an exponential window)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -354,6 +362,11 @@ def validate(cfg: Config) -> None:
         cfg.compute_dtype in COMPUTE_DTYPES,
         f"compute_dtype must be one of {', '.join(COMPUTE_DTYPES)}, got {cfg.compute_dtype!r}",
     )
+    need(
+        cfg.rnd.reward_scale in REWARD_SCALES,
+        f"rnd.reward_scale must be one of {', '.join(REWARD_SCALES)}, got {cfg.rnd.reward_scale!r}",
+    )
+    need(cfg.rnd.std_window >= 1, f"rnd.std_window must be >= 1, got {cfg.rnd.std_window}")
     c = cfg.curriculum
     need(
         c.trial_end in TRIAL_ENDS,

@@ -5,7 +5,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import optax
-from brax.training.acme import running_statistics, specs
 from flax import struct
 
 from arl_jax.config import RNDConfig
@@ -13,15 +12,45 @@ from arl_jax.networks import MLP
 
 
 @struct.dataclass
+class BonusMoments:
+    """Mean and variance of the recorded bonuses: exact over the first ``window``, then exponentially
+    weighted with decay 1 - 1/window (exact over all of them without a window)."""
+
+    count: jax.Array  # () int32, bonuses recorded
+    mean: jax.Array  # () float32
+    variance: jax.Array  # () float32
+
+    @classmethod
+    def zeros(cls) -> BonusMoments:
+        return cls(jnp.zeros((), jnp.int32), jnp.zeros((), jnp.float32), jnp.zeros((), jnp.float32))
+
+    def add(self, bonus: jax.Array, window: int | None) -> BonusMoments:
+        rate = 1.0 / (self.count + 1).astype(jnp.float32)
+        if window is not None:
+            rate = jnp.maximum(rate, 1.0 / window)
+        delta = bonus - self.mean
+        return BonusMoments(
+            count=self.count + 1,
+            mean=self.mean + rate * delta,
+            variance=(1.0 - rate) * (self.variance + rate * delta**2),
+        )
+
+    def std(self) -> jax.Array:
+        """The standard deviation; 1 until it is positive (fewer than two distinct bonuses)."""
+        return jnp.where(self.variance > 0, jnp.sqrt(self.variance), 1.0)
+
+
+@struct.dataclass
 class RNDState:
     target_params: dict  # fixed random f(s)
     predictor_params: dict  # trained f_hat(s)
     opt_state: optax.OptState
-    bonus_stats: running_statistics.RunningStatisticsState  # of the raw bonus, for its std
+    bonus_stats: BonusMoments  # of the raw bonus, for its std
 
 
 class RND:
-    """Bonus ||f_hat(s) - f(s)||^2; the reward divides it by its running standard deviation."""
+    """Bonus ||f_hat(s) - f(s)||^2; the reward divides it by the standard deviation of the bonuses
+    recorded (cfg.reward_scale: over the recent ones, over all, or not at all)."""
 
     def __init__(self, obs_size: int, cfg: RNDConfig, dtype=jnp.float32):
         self.cfg = cfg
@@ -38,7 +67,7 @@ class RND:
             target_params=self.target.init(key_target, obs),
             predictor_params=predictor_params,
             opt_state=self.optimizer.init(predictor_params),
-            bonus_stats=running_statistics.init_state(specs.Array((), jnp.float32)),
+            bonus_stats=BonusMoments.zeros(),
         )
 
     def _error(self, predictor_params, target_params, obs: jax.Array) -> jax.Array:
@@ -50,14 +79,13 @@ class RND:
         return self._error(state.predictor_params, state.target_params, obs)
 
     def reward(self, state: RNDState, next_obs: jax.Array, record: jax.Array):
-        """Normalised intrinsic reward of one state; folds its bonus into the running std if ``record``."""
+        """Intrinsic reward of one state; folds its bonus into the statistics if ``record``."""
         bonus = self.bonus(state, next_obs)
-        # Brax's update with weight 0 divides 0 by 0 before the first recorded bonus: select instead.
-        updated = running_statistics.update(state.bonus_stats, bonus[None])
-        stats = jax.tree.map(lambda new, old: jnp.where(record, new, old), updated, state.bonus_stats)
-        # Until two bonuses are recorded the variance is zero; divide by one then.
-        std = jnp.where(stats.summed_variance > 0, stats.std, 1.0)
-        return bonus / std, state.replace(bonus_stats=stats), bonus
+        window = self.cfg.std_window if self.cfg.reward_scale == "recent" else None
+        recorded = state.bonus_stats.add(bonus, window)
+        stats = jax.tree.map(lambda new, old: jnp.where(record, new, old), recorded, state.bonus_stats)
+        reward = bonus if self.cfg.reward_scale == "raw" else bonus / stats.std()
+        return reward, state.replace(bonus_stats=stats), bonus
 
     def update(self, state: RNDState, obs: jax.Array):
         """One Adam step of the predictor on a batch of visited states."""

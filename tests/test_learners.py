@@ -3,10 +3,11 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from arl_jax.config import DiscriminatorConfig, RNDConfig, SACConfig
 from arl_jax.discriminator import Discriminator
-from arl_jax.rnd import RND
+from arl_jax.rnd import RND, BonusMoments
 from arl_jax.sac import SAC, Transition
 
 
@@ -105,8 +106,9 @@ def test_rnd_bonus_falls_on_visited_states_only():
     assert novel > 5 * after
 
 
-def test_rnd_reward_is_normalised_by_the_running_std():
-    rnd = RND(2, RNDConfig(hidden_sizes=(16,), embedding_size=4))
+@pytest.mark.parametrize("scale", ["all_time", "recent"])
+def test_rnd_reward_is_the_bonus_over_the_std_of_recorded_bonuses(scale):
+    rnd = RND(2, RNDConfig(hidden_sizes=(16,), embedding_size=4, reward_scale=scale, std_window=50))
     state = rnd.init(jax.random.PRNGKey(0))
     obs = jax.random.normal(jax.random.PRNGKey(1), (200, 2)) * 3
     rewards, bonuses = [], []
@@ -114,10 +116,33 @@ def test_rnd_reward_is_normalised_by_the_running_std():
         r, state, b = rnd.reward(state, o, jnp.bool_(True))
         rewards.append(float(r))
         bonuses.append(float(b))
-    np.testing.assert_allclose(rewards[-1], bonuses[-1] / np.std(bonuses), rtol=0.05)
+    bonuses = np.asarray(bonuses)
+    if scale == "all_time":
+        np.testing.assert_allclose(rewards[-1], bonuses[-1] / np.std(bonuses), rtol=1e-3)
+    else:  # exponentially weighted with decay 1 - 1/50: close to the std of the last ~100
+        decay = 1 - 1 / 50
+        weights = decay ** np.arange(len(bonuses))[::-1]
+        mean = np.sum(weights * bonuses) / weights.sum()
+        std = np.sqrt(np.sum(weights * (bonuses - mean) ** 2) / weights.sum())
+        np.testing.assert_allclose(rewards[-1], bonuses[-1] / std, rtol=0.1)
+        assert abs(rewards[-1] - bonuses[-1] / np.std(bonuses)) > 1e-3 * abs(rewards[-1])
     # A state not recorded (record=False) leaves the statistics alone.
     _, same, _ = rnd.reward(state, obs[0] * 100, jnp.bool_(False))
-    np.testing.assert_allclose(same.bonus_stats.std, state.bonus_stats.std)
+    np.testing.assert_allclose(same.bonus_stats.std(), state.bonus_stats.std())
+
+
+def test_a_recent_std_keeps_the_reward_scale_as_the_bonus_decays():
+    # Bonuses that shrink 10,000x as the predictor learns: divided by the all-time std the reward
+    # shrinks with them; divided by the recent std it keeps its scale. The raw reward is the bonus.
+    small = 1e-3 * (1 + jnp.sin(jnp.arange(20_000.0)))  # std about 7e-4
+    bonuses = jnp.concatenate([jnp.linspace(10.0, 1.0, 500), small])
+
+    def final_reward(window):
+        moments = jax.lax.scan(lambda m, b: (m.add(b, window), None), BonusMoments.zeros(), bonuses)[0]
+        return 1e-3 / float(moments.std())  # a typical late bonus
+
+    assert 1.0 < final_reward(1000) < 2.0
+    assert final_reward(None) < 0.01
 
 
 def test_rnd_statistics_stay_finite_when_the_first_state_is_not_recorded():
@@ -128,4 +153,4 @@ def test_rnd_statistics_stay_finite_when_the_first_state_is_not_recorded():
     for o in jax.random.normal(jax.random.PRNGKey(1), (5, 2)):
         reward, state, _ = rnd.reward(state, o, jnp.bool_(True))
         assert np.isfinite(float(reward))
-    assert np.isfinite(float(state.bonus_stats.std)) and np.isfinite(float(state.bonus_stats.mean))
+    assert np.isfinite(float(state.bonus_stats.std())) and np.isfinite(float(state.bonus_stats.mean))
