@@ -11,6 +11,7 @@ checkpoint is never listed as a step.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,17 @@ BUFFER_FIELDS = ("forward_buffer", "reset_buffer")
 
 class CheckpointError(ValueError):
     """A missing, corrupt or incompatible checkpoint."""
+
+
+class _ExpectedOrbaxNotes(logging.Filter):
+    """Orbax notes, for each item of a step it restores, that the item has no metadata file of its
+    own; ours never do (the step's metadata describes them), so the note only alarms a reader."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("Metadata file does not exist")
+
+
+logging.getLogger("absl").addFilter(_ExpectedOrbaxNotes())
 
 
 def _is_buffer(name: str) -> bool:

@@ -300,8 +300,12 @@ def load(
     """``base`` (default: the defaults), then a TOML file, then ``key=value`` overrides, then fields."""
     cfg = base or Config()
     if config_file is not None:
-        with open(resolve_config_path(config_file), "rb") as f:
-            cfg = _apply(cfg, tomllib.load(f))
+        path = resolve_config_path(config_file)
+        with open(path, "rb") as f:
+            try:
+                cfg = _apply(cfg, tomllib.load(f))
+            except tomllib.TOMLDecodeError as e:
+                raise ConfigError(f"{path}: not valid TOML: {e}") from None
     if overrides:
         cfg = _apply(cfg, parse_overrides(overrides))
     if fields:

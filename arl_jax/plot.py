@@ -25,6 +25,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from arl_jax.metrics_file import read_lines  # noqa: E402
+
 CURVES = [
     ("eval/success_rate", "success rate (SR)", "fraction of {episodes} uniform starts per seed"),
     ("eval/avg_steps", "average episode steps (AS)", "env steps"),
@@ -41,7 +43,10 @@ def load_run(run_dir: Path) -> tuple[dict, list[dict]]:
     if not config_path.is_file() or not metrics_path.is_file():
         raise RunError(f"{run_dir} is not a run directory (needs config.json and metrics.jsonl)")
     meta = json.loads(config_path.read_text())
-    rows = [json.loads(line) for line in metrics_path.read_text().splitlines() if line.strip()]
+    lines, torn = read_lines(metrics_path)
+    if torn:
+        print(f"warning: {metrics_path}: skipped a torn last line (cut off mid-write)", file=sys.stderr)
+    rows = [json.loads(line) for line in lines]
     if not rows:
         raise RunError(f"{run_dir}/metrics.jsonl has no rows yet")
     return meta, rows

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from arl_jax import __version__, sharding
+from arl_jax import __version__, metrics_file, sharding
 from arl_jax import checkpoint as checkpoint_lib
 from arl_jax.config import Config, ConfigError, range_name, to_dict
 from arl_jax.trainer import Trainer
@@ -97,9 +97,7 @@ class MetricLog:
         return out
 
     def write(self, rows: list[dict]) -> None:
-        with open(self.path, "a") as f:
-            for row in rows:
-                f.write(json.dumps(row) + "\n")
+        metrics_file.append_rows(self.path, rows)
 
 
 def _clean(value):
@@ -160,7 +158,9 @@ def _truncate_rows(path: Path, after_step: int) -> None:
     and the rows a stop wrote (the resumed run logs that interval in full at its next log step)."""
     if not path.exists():
         return
-    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    lines, torn = metrics_file.read_lines(path)
+    if torn:
+        print(f"{path}: dropped a torn last line ({len(torn)} bytes, cut off mid-write)", file=sys.stderr)
     kept = [
         line for line in lines if (row := json.loads(line))["step"] <= after_step and not row.get("stopped")
     ]

@@ -68,7 +68,12 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     (part / "checkpoints" / "300.orbax-checkpoint-tmp-1234").mkdir()
     assert checkpoint_lib.manager(part, keep=3).latest_step() == 100
 
+    # A kill mid-write of a row leaves a torn last line: the resume drops it and says so.
+    with open(part / "metrics.jsonl", "a") as f:
+        f.write('{"step": 200, "seed": 0, "eval/succ')
     assert train.main(["--resume", str(part), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "dropped a torn last line" in err and "Metadata file does not exist" not in err
     assert metric_rows(part / "metrics.jsonl") == metric_rows(full / "metrics.jsonl")
 
     # The evaluation CLI on that checkpoint, and its one-line errors.

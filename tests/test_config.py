@@ -11,6 +11,9 @@ def test_defaults_are_the_papers_table():
     assert cfg.reset.learning_rate == 3e-5 and cfg.forward.learning_rate == 1e-4
     assert cfg.disc.learning_rate == 1e-4 and cfg.rnd.learning_rate == 1e-4
     assert (cfg.curriculum.lambda1, cfg.curriculum.lambda2) == (0.3, 0.7)
+    # Algorithm 1's forward phase, standard SAC critics, a novelty reward that keeps its scale.
+    assert cfg.curriculum.trial_end == "horizon" and cfg.forward.entropy_backup is None
+    assert cfg.rnd.reward_scale == "recent"
 
 
 def test_file_then_overrides():
@@ -53,3 +56,10 @@ def test_phase_lengths_default_to_the_horizon():
     assert (d.reset_steps, d.forward_steps, d.buffer_capacity) == (500, 500, 10_000)
     with pytest.raises(config_lib.ConfigError, match="one trial fits"):
         config_lib.derived(config_lib.Config(steps=100), max_episode_steps=500)
+
+
+def test_a_toml_syntax_error_names_the_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("seeds = = 3\n")
+    with pytest.raises(config_lib.ConfigError, match=r"bad\.toml: not valid TOML: .*line 1"):
+        config_lib.load(bad)

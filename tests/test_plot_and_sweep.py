@@ -49,7 +49,7 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
     assert "ours [none]" in table and "ours [0.3/0.7]" in table and "± " in table
 
 
-def test_runs_of_one_method_keep_their_own_labels(tmp_path):
+def test_runs_of_one_method_keep_their_own_labels(tmp_path, capsys):
     """Two runs of one method (an ablation of a setting) are two rows, not one pooled row."""
     for name, sr in (("fp32", 0.8), ("bf16", 0.4)):
         run = tmp_path / name
@@ -71,7 +71,11 @@ def test_runs_of_one_method_keep_their_own_labels(tmp_path):
             for seed in (0, 1)
         ]
         (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    # A kill mid-write leaves half a row at the end: plotting skips it and says where.
+    with open(tmp_path / "bf16" / "metrics.jsonl", "a") as f:
+        f.write('{"step": 20, "seed": 0, "eval/succ')
     assert plot.main([str(tmp_path / "fp32"), str(tmp_path / "bf16"), "--out", str(tmp_path / "out")]) == 0
+    assert "bf16/metrics.jsonl: skipped a torn last line" in capsys.readouterr().err
     table = (tmp_path / "out" / "results.md").read_text()
     assert "| ours (fp32) | 10 | 2 |" in table and "| ours (bf16) | 10 | 2 |" in table
     assert "0.80 ± 0.00" in table and "0.40 ± 0.00" in table

@@ -1,0 +1,27 @@
+"""metrics.jsonl: one JSON row per (log step, seed), appended one log step at a time.
+
+A row is whole once its newline is written, so a kill or a full disk in the middle of a write can
+leave only a last line without one (torn). Readers take the whole lines and report the torn one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+
+def read_lines(path: Path) -> tuple[list[str], str]:
+    """The file's whole, non-empty lines, and its torn last line ('' if none)."""
+    text = path.read_text() if path.exists() else ""
+    lines = text.split("\n")
+    torn = lines.pop()  # what follows the last newline: '' for a whole file
+    return [line for line in lines if line.strip()], torn
+
+
+def append_rows(path: Path, rows: list[dict]) -> None:
+    """Append ``rows`` in one write, flushed to disk before returning."""
+    with open(path, "a") as f:
+        f.write("".join(json.dumps(row) + "\n" for row in rows))
+        f.flush()
+        os.fsync(f.fileno())
