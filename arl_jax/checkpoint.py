@@ -12,6 +12,7 @@ checkpoint is never listed as a step.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,10 @@ BUFFER_FIELDS = ("forward_buffer", "reset_buffer")
 
 class CheckpointError(ValueError):
     """A missing, corrupt or incompatible checkpoint."""
+
+
+class CorruptCheckpoint(CheckpointError):
+    """A checkpoint whose files cannot be read (an older one may still be intact)."""
 
 
 class _ExpectedOrbaxNotes(logging.Filter):
@@ -94,7 +99,7 @@ def read_meta(mngr: ocp.CheckpointManager, step: int) -> dict:
     try:
         return mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore())).meta
     except Exception as e:  # Orbax raises many types for a damaged folder
-        raise CheckpointError(
+        raise CorruptCheckpoint(
             f"checkpoint step {step} in {mngr.directory} is corrupt ({type(e).__name__})"
         ) from None
 
@@ -138,7 +143,7 @@ def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: b
     for item, arrays in wanted.items():
         saved = _saved_shapes(mngr, step, item)
         if saved is None:
-            raise CheckpointError(f"{where} is corrupt: the metadata of its {item!r} arrays cannot be read")
+            raise CorruptCheckpoint(f"{where} is corrupt: the metadata of its {item!r} arrays cannot be read")
         misfit = _misfit(saved, arrays)
         if misfit:
             raise CheckpointError(f"{where} does not fit this config: {misfit}")
@@ -147,8 +152,41 @@ def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: b
         restored = mngr.restore(step, args=ocp.args.Composite(**args))
     except Exception as e:
         first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(f"{where} is corrupt: {first_line}") from None
+        first_line = first_line.split(" See full TensorStore details")[0]  # then a repr of the spec
+        raise CorruptCheckpoint(f"{where} is corrupt: {first_line}") from None
     arrays = dict(restored["state"])
     if include_buffers:
         arrays.update(restored["buffers"])
     return _unflatten(arrays, template)
+
+
+def restore_newest_intact(
+    mngr: ocp.CheckpointManager, template, with_buffers: bool, on_skip: Callable[[str], None]
+) -> tuple[int, Any, dict]:
+    """The newest checkpoint that reads back whole: its step, state and meta. Corrupt newer ones are
+    passed over, each reported through ``on_skip``; buffers are restored where ``with_buffers`` and
+    the checkpoint holds them. CheckpointError if there is none, or one does not fit the template."""
+    steps = sorted(mngr.all_steps(), reverse=True)
+    if not steps:
+        raise CheckpointError(f"{mngr.directory} has no checkpoint")
+    for step in steps:
+        try:
+            meta = read_meta(mngr, step)
+            return step, restore(mngr, step, template, with_buffers and meta["buffers"]), meta
+        except CorruptCheckpoint as e:
+            on_skip(str(e))
+    raise CheckpointError(
+        f"no intact checkpoint in {mngr.directory} (tried steps {', '.join(map(str, steps))})"
+    )
+
+
+def set_aside(mngr: ocp.CheckpointManager, step: int) -> Path:
+    """Rename a corrupt step's folder so that new checkpoints can take its step; nothing is deleted."""
+    folder = Path(mngr.directory) / str(step)
+    aside = folder.with_name(f"{step}.corrupt")
+    n = 1
+    while aside.exists():
+        aside, n = folder.with_name(f"{step}.corrupt-{n}"), n + 1
+    folder.rename(aside)
+    mngr.reload()
+    return aside

@@ -7,6 +7,7 @@ An episode that starts inside the goal region succeeds in 0 steps.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -73,8 +74,7 @@ def _load(target: Path, seed_index: int | None):
         raise checkpoint_lib.CheckpointError(f"{target} is neither a run directory nor a checkpoint folder")
     _, cfg = config_lib.saved_run(run_dir)
     mngr = checkpoint_lib.manager(run_dir, keep=cfg.checkpoint.keep, read_only=True)
-    step = mngr.latest_step() if step is None else step
-    if step is None or step not in mngr.all_steps():
+    if mngr.latest_step() is None or (step is not None and step not in mngr.all_steps()):
         raise checkpoint_lib.CheckpointError(
             f"{run_dir} has no complete checkpoint{'' if step is None else f' at step {step}'}"
         )
@@ -84,7 +84,11 @@ def _load(target: Path, seed_index: int | None):
             f"--seed-index {seed_index} is out of range: the run has {trainer.n_seeds} seeds"
         )
     template = jax.eval_shape(trainer.init_all)
-    state = checkpoint_lib.restore(mngr, step, template, include_buffers=False)
+    if step is None:  # the newest intact one; a named step is that step or an error
+        skip = lambda message: print(f"skipped: {message}", file=sys.stderr)  # noqa: E731
+        step, state, _ = checkpoint_lib.restore_newest_intact(mngr, template, False, skip)
+    else:
+        state = checkpoint_lib.restore(mngr, step, template, include_buffers=False)
     # Evaluation needs no buffers, so their unrestored placeholders are dropped; the other leaves
     # the restore returns as bare shapes (MJX data fields of size zero) become zero arrays.
     state = state.replace(forward_buffer=None, reset_buffer=None)

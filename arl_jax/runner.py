@@ -184,8 +184,7 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
     mngr = checkpoint_lib.manager(run_dir, cfg.checkpoint.keep)
     start_step = 0
     if resume:
-        start_step = mngr.latest_step()
-        if start_step is None:
+        if mngr.latest_step() is None:
             raise checkpoint_lib.CheckpointError(f"{run_dir} has no checkpoint to resume from")
     elif metrics_path.exists() and metrics_path.stat().st_size:
         raise ConfigError(
@@ -230,8 +229,18 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
     state = trainer.init_all(mesh)
     last_checkpoint = 0
     if resume:
-        saved = checkpoint_lib.read_meta(mngr, start_step)
-        state = checkpoint_lib.restore(mngr, start_step, state, saved["buffers"])
+        skipped = []
+        start_step, state, saved = checkpoint_lib.restore_newest_intact(
+            mngr, state, with_buffers=True, on_skip=skipped.append
+        )
+        for message in skipped:
+            print(f"skipped: {message}", file=sys.stderr)
+        for step in [s for s in mngr.all_steps() if s > start_step]:
+            aside = checkpoint_lib.set_aside(mngr, step)
+            print(
+                f"resuming from step {start_step:,}; the corrupt step {step} is kept as {aside}",
+                file=sys.stderr,
+            )
         log.sums = {k: np.asarray(v, np.float32) for k, v in saved["log"]["sums"].items()}
         log.counts = {k: np.asarray(v, np.float32) for k, v in saved["log"]["counts"].items()}
         last_checkpoint = start_step

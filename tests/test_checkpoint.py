@@ -83,6 +83,7 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     assert (tmp_path / "c.png").stat().st_size > 1000
     assert evaluate.main([str(part), "--seed-index", "5"]) == 2
     assert "out of range" in capsys.readouterr().err
+
     assert evaluate.main([str(tmp_path / "missing")]) == 2
     assert "neither a run directory" in capsys.readouterr().err
 
@@ -117,9 +118,20 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     for f in (broken / "checkpoints" / "400" / "state").rglob("*"):
         if f.is_file() and f.stat().st_size > 100:
             f.write_bytes(b"garbage" * 10)
-    assert evaluate.main([str(broken), "--episodes", "2"]) == 2
+    assert evaluate.main([str(broken / "checkpoints" / "400"), "--episodes", "2"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "400" in err and "is corrupt" in err
+    # Given the run, evaluate and resume use the newest intact checkpoint and say which they
+    # skipped; the resume keeps the broken folder aside and saves anew.
+    assert evaluate.main([str(broken), "--episodes", "2"]) == 0
+    captured = capsys.readouterr()
+    assert "checkpoint step 100" in captured.out
+    assert captured.err.count("\n") == 1 and "skipped: checkpoint step 400" in captured.err
+    assert train.main(["--resume", str(broken), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "skipped: checkpoint step 400" in err and "corrupt step 400 is kept as" in err
+    assert (broken / "checkpoints" / "400.corrupt").is_dir()
+    assert checkpoint_lib.manager(broken, keep=3).latest_step() == 400
     misfit = tmp_path / "misfit"
     shutil.copytree(part, misfit)
     saved = json.loads((misfit / "config.json").read_text())
