@@ -12,6 +12,7 @@ checkpoint is never listed as a step.
 from __future__ import annotations
 
 import logging
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -91,8 +92,26 @@ def save(mngr: ocp.CheckpointManager, step: int, state, meta: dict, include_buff
         )
     args = {k: ocp.args.StandardSave(v) for k, v in items.items()}
     args["meta"] = ocp.args.JsonSave({**meta, "step": step, "buffers": include_buffers})
-    mngr.save(step, args=ocp.args.Composite(**args), force=True)
-    mngr.wait_until_finished()
+    try:
+        mngr.save(step, args=ocp.args.Composite(**args), force=True)
+        mngr.wait_until_finished()
+    except Exception as e:  # a full disk, a vanished folder: Orbax wraps the OSError in its own types
+        for partial in Path(mngr.directory).glob(f"{step}.orbax-checkpoint-tmp-*"):
+            shutil.rmtree(partial, ignore_errors=True)
+        cause = _root_cause(e)
+        reason = (
+            cause.strerror if isinstance(cause, OSError) and cause.strerror else str(cause).split("\n")[0]
+        )
+        raise CheckpointError(
+            f"checkpoint step {step} could not be written to {mngr.directory}: {reason} "
+            "(earlier checkpoints are intact)"
+        ) from None
+
+
+def _root_cause(error: BaseException) -> BaseException:
+    while error.__cause__ is not None or error.__context__ is not None:
+        error = error.__cause__ or error.__context__
+    return error
 
 
 def read_meta(mngr: ocp.CheckpointManager, step: int) -> dict:

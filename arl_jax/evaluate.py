@@ -113,7 +113,12 @@ def main(argv: list[str] | None = None) -> int:
         description="AS and SR of a checkpoint's deterministic forward policy.",
     )
     p.add_argument("target", type=Path, help="run directory (latest checkpoint) or checkpoints/<step> folder")
-    p.add_argument("--episodes", type=int, default=100, help="episodes per seed and start distribution")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        help="episodes per seed and start distribution (default 100; with --heatmap or --video the AS/SR "
+        "table is made only when this is given)",
+    )
     p.add_argument("--seed-index", type=int, help="evaluate only this seed of the program")
     p.add_argument("--heatmap", type=Path, help="PNG of C(s, a), a ~ pi_r, over the env's valid states")
     p.add_argument("--video", type=Path, help="MP4 of the deterministic forward policy (one seed)")
@@ -123,12 +128,16 @@ def main(argv: list[str] | None = None) -> int:
     import absl.logging
 
     absl.logging.set_verbosity("error")  # Orbax's notes on read-only managers
-    if args.episodes < 1:
+    if args.episodes is not None and args.episodes < 1:
         p.error("--episodes must be >= 1")
     if args.video_episodes < 1:
         p.error("--video-episodes must be >= 1")
     if args.video and args.video.suffix.lower() != ".mp4":
         p.error("--video must name an .mp4 file")
+    for path in (args.heatmap, args.video):
+        if path is not None and (why := _unwritable(path)):
+            print(f"error: {why}", file=sys.stderr)
+            return 2
     try:
         cfg, trainer, state, step = _load(args.target, args.seed_index)
     except CheckpointError as e:
@@ -137,19 +146,46 @@ def main(argv: list[str] | None = None) -> int:
     seeds = range(trainer.n_seeds) if args.seed_index is None else [args.seed_index]
     pick = np.asarray(list(seeds))
     state = jax.tree.map(lambda x: x[pick], state)
+    if args.episodes is not None or not (args.heatmap or args.video):
+        _print_table(cfg, trainer, state, pick, step, args.episodes or 100, args.key)
+    from envs.render import RenderError
+
+    try:
+        if args.heatmap:
+            _heatmap(trainer, state, args.heatmap, step)
+            print(f"heatmap: {args.heatmap}")
+        if args.video:
+            n_frames = _video(
+                trainer, jax.tree.map(lambda x: x[0], state), args.video, args.video_episodes, args.key
+            )
+    except RenderError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # the disk filled up, the folder went away
+        print(f"error: cannot write {e.filename or 'the output'}: {e.strerror or e}", file=sys.stderr)
+        return 2
+    if args.video:
+        print(f"video: {args.video} ({args.video_episodes} episodes of seed {pick[0]}, {n_frames} frames)")
+    return 0
+
+
+def _print_table(cfg, trainer, state, pick, step: int, episodes: int, key: int) -> None:
+    """AS and SR per seed and as mean ± std, from uniform valid starts and the initial distribution."""
+    import numpy as np
+
     env, sac, horizon = trainer.env, trainer.forward_sac, trainer.env.max_episode_steps
 
     def one_seed(s, key):
         policy = lambda obs: sac.deterministic_action(s.forward.actor_params, obs)  # noqa: E731
         k_valid, k_initial = jax.random.split(key)
         return (
-            evaluate_policy(env, policy, k_valid, args.episodes, horizon, "valid"),
-            evaluate_policy(env, policy, k_initial, args.episodes, horizon, "initial"),
+            evaluate_policy(env, policy, k_valid, episodes, horizon, "valid"),
+            evaluate_policy(env, policy, k_initial, episodes, horizon, "initial"),
         )
 
-    keys = jax.random.split(jax.random.PRNGKey(args.key), len(pick))
+    keys = jax.random.split(jax.random.PRNGKey(key), len(pick))
     valid, initial = jax.device_get(jax.jit(jax.vmap(one_seed))(state, keys))
-    print(f"{cfg.env} {cfg.method}, checkpoint step {step:,}, {args.episodes} episodes per seed")
+    print(f"{cfg.env} {cfg.method}, checkpoint step {step:,}, {episodes} episodes per seed")
     print(f"{'seed':>5} {'AS uniform':>11} {'SR uniform':>11} {'AS initial':>11} {'SR initial':>11}")
     for i, seed in enumerate(pick):
         print(
@@ -164,21 +200,6 @@ def main(argv: list[str] | None = None) -> int:
         f"{'mean':>5} {ms(valid['avg_steps']):>11} {ms(valid['success_rate']):>11} "
         f"{ms(initial['avg_steps']):>11} {ms(initial['success_rate']):>11}"
     )
-    if args.heatmap:
-        _heatmap(trainer, state, args.heatmap, step)
-        print(f"heatmap: {args.heatmap}")
-    if args.video:
-        from envs.render import RenderError
-
-        try:
-            n_frames = _video(
-                trainer, jax.tree.map(lambda x: x[0], state), args.video, args.video_episodes, args.key
-            )
-        except RenderError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        print(f"video: {args.video} ({args.video_episodes} episodes of seed {pick[0]}, {n_frames} frames)")
-    return 0
 
 
 def _video(trainer, state, path: Path, episodes: int, key: int, max_fps: float = 30.0) -> int:
@@ -247,3 +268,17 @@ if __name__ == "__main__":
     import sys
 
     sys.exit(main())
+
+
+def _unwritable(path: Path) -> str | None:
+    """Why a file cannot be written at ``path``, or None; checked before anything is computed."""
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "ab"):
+            pass
+    except OSError as e:
+        return f"cannot write {path}: {e.strerror or e}"
+    if not existed:
+        path.unlink()
+    return None

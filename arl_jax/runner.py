@@ -167,8 +167,20 @@ def _truncate_rows(path: Path, after_step: int) -> None:
     path.write_text("".join(line + "\n" for line in kept))
 
 
+def ensure_writable(run_dir: Path) -> None:
+    """Create ``run_dir`` and check that files can be written in it: before anything compiles."""
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        probe = run_dir / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise ConfigError(f"cannot write the run directory {run_dir}: {e.strerror or e}") from None
+
+
 def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool = False) -> Path:
     """Train ``cfg`` and write the run directory; with ``resume``, continue from its latest checkpoint."""
+    ensure_writable(Path(out_dir))
     trainer = Trainer(cfg)
     device = jax.devices()[0]
     n_devices = sharding.device_count_for(trainer.n_seeds, cfg.devices)
@@ -179,7 +191,6 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
         raise ConfigError(f"steps ({cfg.steps}) must be a multiple of chunk_steps ({cfg.chunk_steps})")
 
     run_dir = Path(out_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
     metrics_path = run_dir / "metrics.jsonl"
     mngr = checkpoint_lib.manager(run_dir, cfg.checkpoint.keep)
     start_step = 0

@@ -124,6 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     except (config_lib.ConfigError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # e.g. the disk filled up while a metric row was written
+        print(f"error: {e.filename or 'a file of the run'}: {e.strerror or e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         return 130
     print(f"run directory: {run_dir}")

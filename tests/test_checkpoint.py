@@ -4,6 +4,7 @@ import json
 import os
 import shutil
 import signal
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -167,3 +168,26 @@ def test_a_save_that_cannot_fit_in_host_memory_fails_clearly(tmp_path, monkeypat
     monkeypatch.setattr(psutil, "virtual_memory", lambda: type("M", (), {"available": 1000})())
     with pytest.raises(checkpoint_lib.CheckpointError, match="checkpoint.buffers=false"):
         checkpoint_lib.save(checkpoint_lib.manager(tmp_path, 1), 0, state, {}, include_buffers=True)
+
+
+def test_a_full_disk_during_a_save_is_one_line_and_keeps_the_last_checkpoint(tmp_path, monkeypatch, capsys):
+    import errno
+
+    import orbax.checkpoint as ocp
+
+    original, calls = ocp.CheckpointManager.save, []
+
+    def save_then_fill_the_disk(self, step, *args, **kwargs):
+        calls.append(step)
+        if len(calls) > 1:
+            (Path(self.directory) / f"{step}.orbax-checkpoint-tmp-99").mkdir()  # what Orbax had begun
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return original(self, step, *args, **kwargs)
+
+    monkeypatch.setattr(ocp.CheckpointManager, "save", save_then_fill_the_disk)
+    run = tmp_path / "run"
+    assert train.main([*TINY, "--out", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "step 400" in err and "No space left on device" in err
+    assert checkpoint_lib.manager(run, keep=3).latest_step() == 200
+    assert not list((run / "checkpoints").glob("*tmp*"))

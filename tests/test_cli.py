@@ -50,3 +50,17 @@ def test_cli_rejects_unknown_keys_and_envs(tmp_path, capsys):
 def test_cli_help_lists_settable_keys():
     out = subprocess.run([sys.executable, "-m", "arl_jax.train", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "curriculum.lambda1" in out.stdout
+
+
+def test_unwritable_outputs_are_one_line_errors_before_any_work(tmp_path, capsys):
+    from arl_jax import evaluate
+
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")  # a path below a file cannot be created, even by root
+    assert train.main(["--config", "tiny", "--out", str(blocker / "run"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot write the run directory" in err and str(blocker) in err
+    for flag in ("--heatmap", "--video"):
+        assert evaluate.main([str(tmp_path / "no_run"), flag, str(blocker / "out.mp4")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"cannot write {blocker / 'out.mp4'}" in err
