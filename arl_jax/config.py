@@ -121,6 +121,9 @@ class CheckpointConfig:
     every: int = 100_000
     """Env steps between checkpoints, taken at the first log step (eval_every) at least this far from
     the last; one is also saved at the end and on Ctrl-C or SIGTERM."""
+    every_minutes: float = 10.0
+    """Also save at the end of the first chunk this many minutes of wall time after the last save
+    (between log steps too), so that a kill loses minutes whatever a step costs; 0: steps only."""
     keep: int = 3
     """Checkpoints kept (the newest)."""
     buffers: bool = True
@@ -361,6 +364,10 @@ def validate(cfg: Config) -> None:
     )
     need(cfg.checkpoint.every >= 1, f"checkpoint.every must be >= 1, got {cfg.checkpoint.every}")
     need(cfg.checkpoint.keep >= 1, f"checkpoint.keep must be >= 1, got {cfg.checkpoint.keep}")
+    need(
+        cfg.checkpoint.every_minutes >= 0,
+        f"checkpoint.every_minutes must be >= 0, got {cfg.checkpoint.every_minutes}",
+    )
     need(cfg.eval_episodes >= 1, f"eval_episodes must be >= 1, got {cfg.eval_episodes}")
     need(
         cfg.compute_dtype in COMPUTE_DTYPES,

@@ -129,19 +129,37 @@ class TensorBoard:
 
 
 class StopRequest:
-    """Ctrl-C or SIGTERM asks the loop to stop after the chunk in flight (a second Ctrl-C stops at once).
+    """Ctrl-C or SIGTERM asks the loop to stop after the chunk in flight; it says at once what will
+    happen. A second Ctrl-C quits without saving, except while a checkpoint is written: that one
+    finishes first (a half-written one helps nobody).
 
     A flag rather than an exception, so the state donated to the running chunk is never lost.
     """
 
     def __init__(self):
         self.requested = False
+        self.saving = False
+        self.chunk_seconds: float | None = None  # wall time of the last chunk
+        self.last_saved = "none yet"  # the newest checkpoint, for the messages
         self.previous = {}
 
     def _handle(self, signum, frame):
+        if self.saving:
+            self.requested = True
+            print("a checkpoint is being written; the run stops once it is complete", file=sys.stderr)
+            return
         if self.requested and signum == signal.SIGINT:
+            print(f"quitting now; the newest checkpoint is {self.last_saved}", file=sys.stderr)
             raise KeyboardInterrupt
         self.requested = True
+        left = (
+            "its first compile and run" if self.chunk_seconds is None else f"about {self.chunk_seconds:.0f} s"
+        )
+        print(
+            f"stopping after the chunk in flight ({left}); then a checkpoint is saved and the step "
+            "evaluated. Ctrl-C again quits at once",
+            file=sys.stderr,
+        )
 
     def __enter__(self):
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -151,6 +169,14 @@ class StopRequest:
     def __exit__(self, *exc):
         for sig, handler in self.previous.items():
             signal.signal(sig, handler)
+
+
+def wait_for(tree) -> None:
+    """Block until ``tree``'s arrays are computed, in short sleeps, so that a signal handler runs at
+    once instead of after the computation (a blocking transfer holds Python off meanwhile)."""
+    leaves = [x for x in jax.tree.leaves(tree) if hasattr(x, "is_ready")]
+    while not all(x.is_ready() for x in leaves):
+        time.sleep(0.05)
 
 
 def _truncate_rows(path: Path, after_step: int) -> None:
@@ -274,11 +300,18 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
     last_time, last_step = start, start_step
 
     def save_checkpoint(step: int) -> None:
+        nonlocal last_checkpoint, last_save_time
         log_state = {
             "sums": {k: np.asarray(v).tolist() for k, v in log.sums.items()},
             "counts": {k: np.asarray(v).tolist() for k, v in log.counts.items()},
         }
-        checkpoint_lib.save(mngr, step, state, {**meta, "log": log_state}, cfg.checkpoint.buffers)
+        stop.saving = True
+        try:
+            checkpoint_lib.save(mngr, step, state, {**meta, "log": log_state}, cfg.checkpoint.buffers)
+        finally:
+            stop.saving = False
+        last_checkpoint, last_save_time = step, time.time()
+        stop.last_saved = f"step {step:,}"
 
     def log_step(step: int, stopped: bool = False) -> None:
         """Evaluate and write one row per seed. A stop's row (``stopped``) keeps the running
@@ -332,20 +365,31 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
         )
 
     step = start_step
+    last_save_time = time.time()
+    stop = StopRequest()
+    if resume:
+        stop.last_saved = f"step {start_step:,}"
+    save_every_s = 60.0 * cfg.checkpoint.every_minutes
     try:
-        with StopRequest() as stop:
+        with stop:
             if not resume:
                 log_step(0)
             while step < cfg.steps and not stop.requested:
+                chunk_start = time.time()
                 state, reduced = run_chunk(state)
+                wait_for(reduced)
+                stop.chunk_seconds = time.time() - chunk_start
                 log.add(reduced)
                 step += cfg.chunk_steps
                 bar.update(cfg.chunk_steps)
-                if step % cfg.eval_every == 0 or step == cfg.steps:
+                logged = step % cfg.eval_every == 0 or step == cfg.steps
+                if logged:
                     log_step(step)
-                    if step - last_checkpoint >= cfg.checkpoint.every or step == cfg.steps:
-                        save_checkpoint(step)
-                        last_checkpoint = step
+                due = logged and (step - last_checkpoint >= cfg.checkpoint.every or step == cfg.steps)
+                # Bounded in wall time too: a kill loses minutes, whatever a step costs here.
+                late = save_every_s > 0 and time.time() - last_save_time >= save_every_s
+                if (due or late) and step > last_checkpoint and not stop.requested:
+                    save_checkpoint(step)
             if stop.requested:
                 if step > last_checkpoint:
                     save_checkpoint(step)

@@ -64,3 +64,72 @@ def test_unwritable_outputs_are_one_line_errors_before_any_work(tmp_path, capsys
         assert evaluate.main([str(tmp_path / "no_run"), flag, str(blocker / "out.mp4")]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and f"cannot write {blocker / 'out.mp4'}" in err
+
+
+def _wait_for_rows(path, n, proc, timeout=180):
+    import time
+
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        if path.exists() and len(path.read_text().splitlines()) >= n:
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"no {n} rows in {path} within {timeout} s")
+
+
+def test_ctrl_c_says_what_it_does_and_stops_in_seconds_and_saves_are_bounded_in_time(tmp_path):
+    import os
+    import signal
+    import tempfile
+    import time
+
+    run = tmp_path / "run"
+    env = {
+        **os.environ,
+        "JAX_COMPILATION_CACHE_DIR": os.path.join(tempfile.gettempdir(), "arl_jax_test_xla_cache"),
+    }
+    sets = [
+        "eval_every=1000",
+        "chunk_steps=100",
+        "checkpoint.every=1000000000",
+        "checkpoint.every_minutes=0.01",
+    ]
+    argv = [
+        sys.executable,
+        "-m",
+        "arl_jax.train",
+        "--config",
+        "tiny",
+        "--steps",
+        "1000000",
+        "--out",
+        str(run),
+    ]
+    argv += ["--no-progress"] + [a for s in sets for a in ("--set", s)]
+    proc = subprocess.Popen(argv, env=env, stderr=subprocess.PIPE, text=True)
+    _wait_for_rows(run / "metrics.jsonl", 5 * 2, proc)  # 2 seeds: the rows of steps 0 to 4000
+    # Saved every 0.6 s of wall time (at chunk ends), although the step interval is a billion steps.
+    steps = [int(p.name) for p in (run / "checkpoints").iterdir() if p.name.isdigit()]
+    assert len(steps) >= 2 and all(s % 100 == 0 for s in steps)
+    sent = time.time()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and time.time() - sent < 20
+    said = ("stopping after the chunk in flight (about", "a checkpoint is being written; the run stops")
+    assert any(s in err for s in said) and "Traceback" not in err
+    assert "checkpoint saved" in err
+
+    # Resumed, then two Ctrl-C in a row: it quits cleanly, whether the second came before or during
+    # the save, and leaves no half-written checkpoint behind.
+    rows = len((run / "metrics.jsonl").read_text().splitlines())
+    proc = subprocess.Popen(
+        argv[:3] + ["--resume", str(run), "--no-progress"], env=env, stderr=subprocess.PIPE, text=True
+    )
+    _wait_for_rows(run / "metrics.jsonl", rows + 2, proc)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err
+    assert "quitting now" in err or "a checkpoint is being written" in err
+    assert not list((run / "checkpoints").glob("*tmp*"))
