@@ -298,6 +298,7 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
     )
     start = time.time()
     last_time, last_step = start, start_step
+    postfix: dict[str, str] = {}  # the bar's: throughput of the last chunk, SR and MR of the last row
 
     def save_checkpoint(step: int) -> None:
         nonlocal last_checkpoint, last_save_time
@@ -358,11 +359,10 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
         if primary:
             log.write(rows)
             board.write(rows, step)
-        bar.set_postfix(
-            sps=f"{sps:,.0f}",
-            SR=f"{np.mean(result['eval/success_rate']):.2f}",
-            MR=f"{np.mean(counters.manual_resets):.0f}",
+        postfix.update(
+            SR=f"{np.mean(result['eval/success_rate']):.2f}", MR=f"{np.mean(counters.manual_resets):.0f}"
         )
+        bar.set_postfix(postfix)
 
     step = start_step
     last_save_time = time.time()
@@ -379,6 +379,8 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
                 state, reduced = run_chunk(state)
                 wait_for(reduced)
                 stop.chunk_seconds = time.time() - chunk_start
+                postfix["sps"] = f"{cfg.chunk_steps * n / stop.chunk_seconds:,.0f}"  # of this chunk
+                bar.set_postfix(postfix)
                 log.add(reduced)
                 step += cfg.chunk_steps
                 bar.update(cfg.chunk_steps)

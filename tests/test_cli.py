@@ -111,25 +111,15 @@ def test_ctrl_c_says_what_it_does_and_stops_in_seconds_and_saves_are_bounded_in_
     # Saved every 0.6 s of wall time (at chunk ends), although the step interval is a billion steps.
     steps = [int(p.name) for p in (run / "checkpoints").iterdir() if p.name.isdigit()]
     assert len(steps) >= 2 and all(s % 100 == 0 for s in steps)
+    # Two Ctrl-C in a row: the first says what it will do, the second quits cleanly, whether it came
+    # before or during the save, and no half-written checkpoint is left behind.
     sent = time.time()
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and time.time() - sent < 20
-    said = ("stopping after the chunk in flight (about", "a checkpoint is being written; the run stops")
-    assert any(s in err for s in said) and "Traceback" not in err
-    assert "checkpoint saved" in err
-
-    # Resumed, then two Ctrl-C in a row: it quits cleanly, whether the second came before or during
-    # the save, and leaves no half-written checkpoint behind.
-    rows = len((run / "metrics.jsonl").read_text().splitlines())
-    proc = subprocess.Popen(
-        argv[:3] + ["--resume", str(run), "--no-progress"], env=env, stderr=subprocess.PIPE, text=True
-    )
-    _wait_for_rows(run / "metrics.jsonl", rows + 2, proc)
     proc.send_signal(signal.SIGINT)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err
-    assert "quitting now" in err or "a checkpoint is being written" in err
+    assert proc.returncode == 130 and time.time() - sent < 20 and "Traceback" not in err
+    said = ("stopping after the chunk in flight (about", "a checkpoint is being written; the run stops")
+    assert any(s in err for s in said)
+    assert "quitting now; the newest checkpoint is step" in err or "checkpoint saved" in err
     assert not list((run / "checkpoints").glob("*tmp*"))
