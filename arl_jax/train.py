@@ -47,7 +47,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, help="seeds trained in parallel (default 10)")
     p.add_argument("--steps", type=int, help="env steps per seed (default 1,000,000)")
     p.add_argument("--seed", type=int, help="base random seed (default 0)")
-    p.add_argument("--config", help="TOML config file, or a name in configs/ (e.g. tiny, cpu)")
+    p.add_argument(
+        "--config",
+        help="TOML config file, or a name in configs/ (e.g. tiny, cpu); default: the paper's settings, "
+        "or on a machine without a GPU or TPU the CPU preset (cpu), unless --paper",
+    )
+    p.add_argument(
+        "--paper",
+        action="store_true",
+        help="the paper's settings even on a machine without a GPU or TPU (days there, not minutes)",
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -95,6 +104,21 @@ def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict)
     return cfg, run_dir
 
 
+CPU_NOTE = (
+    "no GPU or TPU here: training the CPU preset (configs/cpu.toml: 64-unit networks, batch 64, forward "
+    "temperature 0.05; its 4 seeds x 200,000 steps of maze2d_4way learn in about 8 minutes on two cores), "
+    "with your flags on top. The paper's settings run about 20 seed-steps/s on two CPU cores (1M steps "
+    "x 10 seeds: about 6 days; benchmarks/RESULTS.md): add --paper to run them here anyway."
+)
+
+
+def has_accelerator() -> bool:
+    """Whether JAX sees a GPU or TPU (it imports jax, so only after the arguments are read)."""
+    import jax
+
+    return jax.default_backend() != "cpu"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     flags = {
@@ -113,7 +137,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume:
             cfg, out = resume_config(Path(args.resume), args.config, overrides, flags)
         else:
-            cfg = config_lib.load(args.config, overrides, **flags)
+            config_file = args.config
+            if config_file is None and not args.paper and not has_accelerator():
+                config_file = "cpu"
+                print(CPU_NOTE, file=sys.stderr)
+            cfg = config_lib.load(config_file, overrides, **flags)
             out = args.out or Path("runs") / f"{cfg.env}-{cfg.method}-{time.strftime('%Y%m%d-%H%M%S')}"
         from arl_jax.runner import train  # imports jax; after argument errors are reported
         from arl_jax.sharding import initialize_distributed

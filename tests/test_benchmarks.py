@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import matplotlib.image
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
@@ -12,6 +13,7 @@ import scaling  # noqa: E402
 import throughput  # noqa: E402
 
 
+@pytest.mark.slow  # scripts of benchmarks/, not the library; about 40 s each on two cores
 def test_throughput_rows_and_the_scaling_plot(tmp_path, capsys):
     argv = ["--config", "tiny", "--seeds", "2", "--chunk", "4", "--repeats", "2", "--capacity", "256"]
     assert throughput.main([*argv, "--python-loop", "2"]) == 0
@@ -34,6 +36,7 @@ def test_throughput_rows_and_the_scaling_plot(tmp_path, capsys):
     assert image.shape[0] > 100 and image.std() > 0
 
 
+@pytest.mark.slow  # scripts of benchmarks/, not the library; about 40 s each on two cores
 def test_breakdown_times_every_part_and_both_role_layouts(capsys):
     import breakdown
 

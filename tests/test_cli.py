@@ -4,6 +4,7 @@ import sys
 
 import pytest
 
+from arl_jax import config as config_lib
 from arl_jax import train
 
 
@@ -123,3 +124,22 @@ def test_ctrl_c_says_what_it_does_and_stops_in_seconds_and_saves_are_bounded_in_
     assert any(s in err for s in said)
     assert "quitting now; the newest checkpoint is step" in err or "checkpoint saved" in err
     assert not list((run / "checkpoints").glob("*tmp*"))
+
+
+def test_without_an_accelerator_the_plain_command_trains_the_cpu_preset(monkeypatch, capsys, tmp_path):
+    from arl_jax import runner
+
+    started = []
+    monkeypatch.setattr(train, "has_accelerator", lambda: False)
+    monkeypatch.setattr(runner, "train", lambda cfg, out, **kwargs: started.append(cfg) or out)
+    assert train.main(["--out", str(tmp_path / "a")]) == 0
+    assert started[-1].forward.hidden_sizes == (64, 64) and started[-1].env == "maze2d_4way"
+    assert "no GPU or TPU here: training the CPU preset" in capsys.readouterr().err
+    assert train.main(["--env", "maze2d_1way", "--seeds", "10", "--out", str(tmp_path / "b")]) == 0
+    assert (started[-1].env, started[-1].seeds, started[-1].batch_size) == ("maze2d_1way", 10, 64)
+    capsys.readouterr()
+    assert train.main(["--paper", "--out", str(tmp_path / "c")]) == 0
+    assert started[-1].forward.hidden_sizes == (512, 512) and started[-1] == config_lib.Config()
+    assert "CPU preset" not in capsys.readouterr().err
+    monkeypatch.setattr(train, "has_accelerator", lambda: True)
+    assert train.main(["--out", str(tmp_path / "d")]) == 0 and started[-1] == config_lib.Config()

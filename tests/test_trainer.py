@@ -140,6 +140,7 @@ def test_stacked_roles_equal_updating_both_and_masking():
     assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).stack_roles
 
 
+@pytest.mark.slow  # an opt-in; about 60 s on two cores
 def test_bfloat16_compute_is_an_opt_in_that_keeps_float32_state():
     with pytest.raises(config_lib.ConfigError, match="compute_dtype must be one of float32, bfloat16"):
         config_lib.load("tiny", ["compute_dtype=float16"])
