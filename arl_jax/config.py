@@ -161,6 +161,9 @@ class Config:
     """Initial env steps with uniform random actions and no updates (fills the buffers)."""
     chunk_steps: int = 1_000
     """Env steps per compiled lax.scan call; must divide eval_every."""
+    chunk_auto: bool = True
+    """On a CPU, shorten chunk_steps where a chunk would take over ~6 s (estimated from the step's
+    FLOPs before compiling), so that progress shows and a stop comes within seconds."""
     eval_every: int = 10_000
     """Env steps between evaluations (and metric rows)."""
     eval_episodes: int = 100

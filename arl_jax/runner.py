@@ -6,6 +6,7 @@ to the host between chunks.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import platform
@@ -193,6 +194,35 @@ def _truncate_rows(path: Path, after_step: int) -> None:
     path.write_text("".join(line + "\n" for line in kept))
 
 
+CHUNK_TARGET_S = 3.0  # wall time a shortened chunk aims at
+
+
+def step_seconds_estimate(trainer: Trainer) -> float:
+    """Seconds one step of all seeds takes on a CPU, estimated without compiling it: the step's
+    FLOPs (XLA's count of the lowered program) at 30% of a measured matmul rate (about what the
+    paper-size step achieves on two cores)."""
+    shapes = jax.eval_shape(trainer.init_all)
+    flops = jax.jit(jax.vmap(trainer.step)).lower(shapes).cost_analysis().get("flops", 0.0)
+    x = jnp.ones((512, 512), jnp.float32)
+    matmul = jax.jit(lambda a: a @ a)
+    matmul(x).block_until_ready()
+    start = time.time()
+    for _ in range(10):
+        matmul(x).block_until_ready()
+    rate = 10 * 2 * 512**3 / max(time.time() - start, 1e-9)
+    return flops / (0.3 * rate)
+
+
+def chunk_for(cfg: Config, step_s: float, target_s: float = CHUNK_TARGET_S) -> int:
+    """cfg.chunk_steps, or where a chunk would take over twice ``target_s``, the longest chunk that
+    divides eval_every and steps and fits ``target_s`` (at least one step)."""
+    if cfg.chunk_steps * step_s <= 2 * target_s:
+        return cfg.chunk_steps
+    unit = math.gcd(cfg.eval_every, cfg.steps)
+    fitting = [d for d in range(1, cfg.chunk_steps + 1) if unit % d == 0 and d * step_s <= target_s]
+    return max(fitting, default=1)
+
+
 def ensure_writable(run_dir: Path) -> None:
     """Create ``run_dir`` and check that files can be written in it: before anything compiles."""
     try:
@@ -208,6 +238,17 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
     """Train ``cfg`` and write the run directory; with ``resume``, continue from its latest checkpoint."""
     ensure_writable(Path(out_dir))
     trainer = Trainer(cfg)
+    if cfg.chunk_auto and jax.default_backend() == "cpu" and not resume:
+        step_s = step_seconds_estimate(trainer)
+        chunk = chunk_for(cfg, step_s)
+        if chunk != cfg.chunk_steps:
+            print(
+                f"a step takes about {step_s:.2f} s here: chunks of {chunk} steps instead of "
+                f"{cfg.chunk_steps}, so progress shows and a stop comes within seconds",
+                file=sys.stderr,
+            )
+            cfg = dataclasses.replace(cfg, chunk_steps=chunk)
+            trainer = Trainer(cfg)
     device = jax.devices()[0]
     n_devices = sharding.device_count_for(trainer.n_seeds, cfg.devices)
     mesh = sharding.seed_mesh(n_devices)

@@ -143,3 +143,19 @@ def test_without_an_accelerator_the_plain_command_trains_the_cpu_preset(monkeypa
     assert "CPU preset" not in capsys.readouterr().err
     monkeypatch.setattr(train, "has_accelerator", lambda: True)
     assert train.main(["--out", str(tmp_path / "d")]) == 0 and started[-1] == config_lib.Config()
+
+
+def test_chunks_that_would_take_long_on_this_machine_are_shortened(monkeypatch, capsys, tmp_path):
+    from arl_jax import runner
+
+    cfg = config_lib.load("tiny", ["steps=400", "eval_every=200", "chunk_steps=100"])
+    assert runner.chunk_for(cfg, step_s=0.001) == 100  # 0.1 s a chunk: as configured
+    assert runner.chunk_for(cfg, step_s=1.0) == 2  # divides 200 and 400, fits 3 s
+    assert runner.chunk_for(cfg, step_s=100.0) == 1
+    # In a run: announced, and the run directory records the chunk it used.
+    monkeypatch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
+    out = tmp_path / "run"
+    argv = ["--config", "tiny", "--set", "chunk_auto=true", "--steps", "200", "--out", str(out)]
+    assert train.main([*argv, "--no-progress"]) == 0
+    assert "chunks of 5 steps instead of 100" in capsys.readouterr().err
+    assert json.loads((out / "config.json").read_text())["config"]["chunk_steps"] == 5
