@@ -104,12 +104,21 @@ def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict)
     return cfg, run_dir
 
 
-CPU_NOTE = (
-    "no GPU or TPU here: training the CPU preset (configs/cpu.toml: 64-unit networks, batch 64, forward "
-    "temperature 0.05; its 4 seeds x 200,000 steps of maze2d_4way learn in about 8 minutes on two cores), "
-    "with your flags on top. The paper's settings run about 20 seed-steps/s on two CPU cores (1M steps "
-    "x 10 seeds: about 6 days; benchmarks/RESULTS.md): add --paper to run them here anyway."
-)
+def cpu_note(overrides: list[str], flags: dict) -> str:
+    """What the paper's settings would cost on this machine (estimated before compiling anything),
+    and what runs instead."""
+    from arl_jax.runner import step_seconds_estimate
+    from arl_jax.trainer import Trainer
+
+    paper = config_lib.load(None, overrides, **flags)
+    hours = step_seconds_estimate(Trainer(paper)) * paper.steps / 3600
+    return (
+        f"no GPU or TPU here: the paper's settings would take about {hours:,.0f} hours on this machine "
+        f"({paper.seeds} seeds x {paper.steps:,} steps; estimated from the step's FLOPs and a measured "
+        "matmul rate). Training the CPU preset instead (configs/cpu.toml: 64-unit networks, batch 64, "
+        "forward temperature 0.05; its 4 seeds x 200,000 steps of maze2d_4way learn in about 8 minutes "
+        "on two cores), with your flags on top; --paper runs the paper's settings anyway."
+    )
 
 
 def has_accelerator() -> bool:
@@ -139,8 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             config_file = args.config
             if config_file is None and not args.paper and not has_accelerator():
+                print(cpu_note(overrides, flags), file=sys.stderr)
                 config_file = "cpu"
-                print(CPU_NOTE, file=sys.stderr)
             cfg = config_lib.load(config_file, overrides, **flags)
             out = args.out or Path("runs") / f"{cfg.env}-{cfg.method}-{time.strftime('%Y%m%d-%H%M%S')}"
         from arl_jax.runner import train  # imports jax; after argument errors are reported

@@ -132,9 +132,12 @@ def test_without_an_accelerator_the_plain_command_trains_the_cpu_preset(monkeypa
     started = []
     monkeypatch.setattr(train, "has_accelerator", lambda: False)
     monkeypatch.setattr(runner, "train", lambda cfg, out, **kwargs: started.append(cfg) or out)
+    monkeypatch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
     assert train.main(["--out", str(tmp_path / "a")]) == 0
     assert started[-1].forward.hidden_sizes == (64, 64) and started[-1].env == "maze2d_4way"
-    assert "no GPU or TPU here: training the CPU preset" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no GPU or TPU here: the paper's settings would take about 139 hours" in err
+    assert "Training the CPU preset instead" in err
     assert train.main(["--env", "maze2d_1way", "--seeds", "10", "--out", str(tmp_path / "b")]) == 0
     assert (started[-1].env, started[-1].seeds, started[-1].batch_size) == ("maze2d_1way", 10, 64)
     capsys.readouterr()
@@ -155,7 +158,7 @@ def test_chunks_that_would_take_long_on_this_machine_are_shortened(monkeypatch, 
     # In a run: announced, and the run directory records the chunk it used.
     monkeypatch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
     out = tmp_path / "run"
-    argv = ["--config", "tiny", "--set", "chunk_auto=true", "--steps", "200", "--out", str(out)]
-    assert train.main([*argv, "--no-progress"]) == 0
+    argv = ["--config", "tiny", "--set", "chunk_auto=true", "--set", "eval_every=100", "--steps", "100"]
+    assert train.main([*argv, "--out", str(out), "--no-progress"]) == 0
     assert "chunks of 5 steps instead of 100" in capsys.readouterr().err
     assert json.loads((out / "config.json").read_text())["config"]["chunk_steps"] == 5

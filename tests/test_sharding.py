@@ -45,6 +45,7 @@ def test_no_coordinator_means_single_host(monkeypatch):
     assert sharding.initialize_distributed() is False
 
 
+@pytest.mark.slow  # about 110 s on two cores from a cold cache; the default suite must stay under 10 minutes
 def test_four_devices_equal_one_and_resume_on_one(tmp_path):
     four = tmp_path / "four"
     # 4 seeds on 4 fake CPU devices, in a process that sees 4 devices; jax.distributed's
