@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _print_table(cfg, trainer, state, pick, step: int, episodes: int, key: int) -> None:
+def _print_table(cfg, trainer, state, pick, step: int, episodes: int, seed: int) -> None:
     """AS and SR per seed and as mean ± std, from uniform valid starts and the initial distribution."""
     import numpy as np
 
@@ -183,7 +183,7 @@ def _print_table(cfg, trainer, state, pick, step: int, episodes: int, key: int) 
             evaluate_policy(env, policy, k_initial, episodes, horizon, "initial"),
         )
 
-    keys = jax.random.split(jax.random.PRNGKey(key), len(pick))
+    keys = jax.random.split(jax.random.PRNGKey(seed), len(pick))
     valid, initial = jax.device_get(jax.jit(jax.vmap(one_seed))(state, keys))
     print(f"{cfg.env} {cfg.method}, checkpoint step {step:,}, {episodes} episodes per seed")
     print(f"{'seed':>5} {'AS uniform':>11} {'SR uniform':>11} {'AS initial':>11} {'SR initial':>11}")
@@ -264,12 +264,6 @@ def _heatmap(trainer, state, path: Path, step: int) -> None:
     plt.close(fig)
 
 
-if __name__ == "__main__":
-    import sys
-
-    sys.exit(main())
-
-
 def _unwritable(path: Path) -> str | None:
     """Why a file cannot be written at ``path``, or None; checked before anything is computed."""
     existed = path.exists()
@@ -282,3 +276,9 @@ def _unwritable(path: Path) -> str | None:
     if not existed:
         path.unlink()
     return None
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -177,7 +177,7 @@ def wait_for(tree) -> None:
     once instead of after the computation (a blocking transfer holds Python off meanwhile)."""
     leaves = [x for x in jax.tree.leaves(tree) if hasattr(x, "is_ready")]
     while not all(x.is_ready() for x in leaves):
-        time.sleep(0.05)
+        time.sleep(0.005)  # at most this much later than a blocking wait, per chunk
 
 
 def _truncate_rows(path: Path, after_step: int) -> None:
