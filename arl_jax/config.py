@@ -146,6 +146,10 @@ class Config:
     """Environment name (see envs.names())."""
     method: str = "ours"
     """Curriculum method."""
+    sweep_method: tuple[str, ...] = ()
+    """Several methods trained side by side in one program (``--sweep method=ours,r3l``), ``seeds``
+    seeds each; a lambda sweep then applies to the methods that read lambda1 and lambda2 (ours).
+    Empty: ``method`` alone."""
     seeds: int = 10
     """Seeds trained in parallel (vmapped)."""
     seed: int = 0
@@ -229,7 +233,7 @@ def _coerce(value: Any, tp, key: str) -> Any:
     if origin is tuple:
         (inner, _) = typing.get_args(tp)
         if isinstance(value, str):
-            value = [v for v in value.replace("(", "").replace(")", "").split(",") if v.strip()]
+            value = [v.strip() for v in value.replace("(", "").replace(")", "").split(",") if v.strip()]
         return tuple(_coerce(v, inner, key) for v in value)
     try:
         if tp is bool:
@@ -460,6 +464,7 @@ SHAPE_KEYS = (
     "rnd.embedding_size",
     "disc.hidden_sizes",
     "method",
+    "sweep_method",
 )
 
 

@@ -3,7 +3,10 @@
 Makes, in ``--out`` (default: ``plots/`` beside the first run):
 - ``curves.png``: SR, AS and MR against env steps, mean and standard deviation over seeds, one line
   per method (and success-probability range, where a run sweeps them): the paper's Fig. 3, 6 and 7.
-- ``results.md`` and ``results.csv``: final AS, SR and MR as mean and standard deviation (Table II).
+- ``results.md`` and ``results.csv``: final AS, SR and MR as mean and standard deviation, one row
+  per run, method and range.
+- ``table2.md``: the paper's Table II layout: methods as rows, AS, SR and MR of each task (env) as
+  columns, mean ± std over seeds, with the step each is read at.
 - ``curriculum_<run>.png``: the discriminator's success probability over the maze at several points
   in training, with the allowed band [lambda1, lambda2] whitened (the paper's Fig. 4 and 5).
 """
@@ -57,22 +60,31 @@ def ranges_of(meta: dict) -> list[str]:
     return meta.get("ranges", ["0.3/0.7"])
 
 
-def label_of(meta: dict, row: dict) -> str:
-    """The method, with the run's directory name where several runs of one method are compared
-    (``run_name``, set by :func:`name_repeated_methods`) and the range where a run sweeps them."""
-    ranges = ranges_of(meta)
+def methods_of(meta: dict) -> list[str]:
+    """A run's method of each group (runs from before method sweeps have one method)."""
+    return meta.get("methods", [meta["config"]["method"]] * len(ranges_of(meta)))
+
+
+def method_of(meta: dict, row: dict) -> str:
+    """The row's method, with the run's directory name where several runs of one method are
+    compared (``run_name``, set by :func:`name_repeated_methods`)."""
     method = row.get("method", meta["config"]["method"])
-    if "run_name" in meta:
-        method = f"{method} ({meta['run_name']})"
-    return f"{method} [{row['range']}]" if len(ranges) > 1 else method
+    return f"{method} ({meta['run_name']})" if "run_name" in meta else method
+
+
+def label_of(meta: dict, row: dict) -> str:
+    """:func:`method_of`, with the range where the run sweeps that method's ranges."""
+    method = row.get("method", meta["config"]["method"])
+    several_ranges = methods_of(meta).count(method) > 1
+    return f"{method_of(meta, row)} [{row['range']}]" if several_ranges else method_of(meta, row)
 
 
 def name_repeated_methods(run_dirs: list[Path], runs: list[tuple[dict, list[dict]]]) -> None:
-    """Runs of the same method (an ablation of some setting) get their directory's name in their
-    labels, so their curves and table rows stay apart instead of pooling their seeds."""
-    methods = [meta["config"]["method"] for meta, _ in runs]
-    for run_dir, (meta, _) in zip(run_dirs, runs, strict=True):
-        if methods.count(meta["config"]["method"]) > 1:
+    """Runs of one env that share a method (an ablation of some setting) get their directory's name
+    in their labels, so their curves and table rows stay apart instead of pooling their seeds."""
+    keys = [{(meta["config"]["env"], m) for m in methods_of(meta)} for meta, _ in runs]
+    for i, (run_dir, (meta, _)) in enumerate(zip(run_dirs, runs, strict=True)):
+        if any(keys[i] & other for j, other in enumerate(keys) if j != i):
             meta["run_name"] = run_dir.name
 
 
@@ -159,8 +171,39 @@ def write_table(table: list[dict], out: Path) -> None:
 
 
 def banded_groups(meta: dict) -> list[int]:
-    """The range groups of a run that have a band (all but ``none``; the first group if none has)."""
-    return [i for i, r in enumerate(ranges_of(meta)) if r != "none"] or [0]
+    """The groups of a run whose reset phase reads C's band (ours, but not its ``none`` range); the
+    first group if none does."""
+    groups = zip(methods_of(meta), ranges_of(meta), strict=True)
+    return [i for i, (method, r) in enumerate(groups) if method == "ours" and r != "none"] or [0]
+
+
+def _cell(values: list[float], digits: int) -> str:
+    return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}" if values else "-"
+
+
+def table2(table: list[dict]) -> str:
+    """The paper's Table II layout from :func:`results_table`'s entries: one row per method, AS, SR
+    and MR of each env, and the step they are read at."""
+    env_names = sorted({t["env"] for t in table})
+    methods = list(dict.fromkeys(t["method"] for t in table))
+    cells = {(t["method"], t["env"]): t for t in table}
+    header = "| method | " + " | ".join(f"{e} AS | {e} SR | {e} MR | {e} step" for e in env_names) + " |"
+    lines = [header, "| --- |" + " --- | --- | --- | --- |" * len(env_names)]
+    for method in methods:
+        row = [method]
+        for env in env_names:
+            t = cells.get((method, env))
+            if t is None:
+                row += ["-"] * 4
+                continue
+            row += [
+                f"{t['AS_mean']:.1f} ± {t['AS_std']:.1f}",
+                f"{t['SR_mean']:.2f} ± {t['SR_std']:.2f}",
+                f"{t['MR_mean']:.0f} ± {t['MR_std']:.0f}",
+                f"{t['steps']:,} ({t['seeds']} seeds)",
+            ]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def plot_curriculum(run_dir: Path, meta: dict, path: Path, group: int = 0, panels: int = 4) -> bool:
@@ -200,7 +243,7 @@ def plot_curriculum(run_dir: Path, meta: dict, path: Path, group: int = 0, panel
     axes[0][0].set_ylabel(str(grid["y_label"]) if "y_label" in grid else "y (m)")
     band = "no band (none)" if lambda1 is None else f"whitened: allowed band {lambda1} <= C <= {lambda2}"
     fig.suptitle(
-        f"{meta['config']['env']} ({meta['config']['method']}): C(s, a), a ~ pi_r, mean over {seeds} "
+        f"{meta['config']['env']} ({methods_of(meta)[group]}): C(s, a), a ~ pi_r, mean over {seeds} "
         f"seeds; {band}"
     )
     fig.colorbar(image, ax=axes[0].tolist(), label="success probability C(s, a)")
@@ -232,13 +275,16 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or args.runs[0].parent / "plots"
     out.mkdir(parents=True, exist_ok=True)
     plot_curves(runs, out / "curves.png")
-    write_table(results_table(runs), out)
-    made = [out / "curves.png", out / "results.md", out / "results.csv"]
+    table = results_table(runs)
+    write_table(table, out)
+    (out / "table2.md").write_text(table2(table))
+    made = [out / "curves.png", out / "results.md", out / "results.csv", out / "table2.md"]
     for run_dir, (meta, _) in zip(args.runs, runs, strict=True):
-        ranges = ranges_of(meta)
+        ranges, methods = ranges_of(meta), methods_of(meta)
         for group in banded_groups(meta):
-            # A sweep gets one figure per range, named after it.
-            suffix = f"_{ranges[group].replace('/', '-')}" if len(ranges) > 1 else ""
+            # A sweep gets one figure per group, named after its method and range.
+            suffix = f"_{methods[group]}" if len(set(methods)) > 1 else ""
+            suffix += f"_{ranges[group].replace('/', '-')}" if methods.count(methods[group]) > 1 else ""
             path = out / f"curriculum_{run_dir.name}{suffix}.png"
             if plot_curriculum(run_dir, meta, path, group):
                 made.append(path)

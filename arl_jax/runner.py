@@ -22,7 +22,8 @@ from tqdm import tqdm
 
 from arl_jax import __version__, metrics_file, sharding
 from arl_jax import checkpoint as checkpoint_lib
-from arl_jax.config import Config, ConfigError, range_name, to_dict
+from arl_jax.config import Config, ConfigError, to_dict
+from arl_jax.curriculum import group_labels
 from arl_jax.trainer import Trainer
 
 EVAL_KEY_TAG = 0x5EED  # separates evaluation keys from training keys
@@ -107,18 +108,19 @@ def _clean(value):
 
 
 class TensorBoard:
-    """Scalar means over the seeds of each range, as TensorBoard event files in the run directory."""
+    """Scalar means over the seeds of each group (method and range), as TensorBoard event files in
+    the run directory; tags are prefixed with the group's label where a program has several."""
 
-    def __init__(self, run_dir: Path, range_names: list[str]):
+    def __init__(self, run_dir: Path, labels: list[str]):
         from tensorboardX import SummaryWriter
 
         self.writer = SummaryWriter(str(run_dir))
-        self.range_names = range_names
+        self.labels = labels
 
     def write(self, rows: list[dict], step: int) -> None:
-        for name in self.range_names:
-            group = [r for r in rows if r["range"] == name]
-            prefix = f"{name}/" if len(self.range_names) > 1 else ""
+        for index, label in enumerate(self.labels):
+            group = [r for r in rows if r["group"] == index]
+            prefix = f"{label}/" if len(self.labels) > 1 else ""
             for key in group[0]:
                 values = [r[key] for r in group if isinstance(r.get(key), (int, float))]
                 if values and key not in ("step", "seed", "group"):
@@ -268,12 +270,14 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
         raise ConfigError(
             f"{run_dir} already holds a run (metrics.jsonl); choose another --out or --resume it"
         )
-    range_names = [range_name(*g) for g in trainer.groups]
+    labels = group_labels(trainer.groups)
     probe, grid = trainer.env.probe_states()
     meta = {
         "config": to_dict(cfg),
         "derived": vars(trainer.derived),
-        "ranges": range_names,
+        "ranges": [g.range for g in trainer.groups],
+        "methods": [g.method for g in trainer.groups],
+        "groups": labels,
         "env": trainer.env.describe(),
         "versions": versions(),
         "device": str(device),
@@ -328,14 +332,14 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
                 "resuming without buffers: they restart empty, so the run is not an exact continuation",
                 file=sys.stderr,
             )
-    board = TensorBoard(run_dir, range_names)
+    board = TensorBoard(run_dir, labels)
     bar = tqdm(
         total=cfg.steps,
         initial=start_step,
         unit="step",
         disable=not progress,
         dynamic_ncols=True,
-        desc=f"{cfg.method} {cfg.env} x{n}",
+        desc=f"{','.join(r.name for r in trainer.methods.rules)} {cfg.env} x{n}",
     )
     start = time.time()
     last_time, last_step = start, start_step
@@ -378,8 +382,8 @@ def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool 
                 "step": step,
                 "seed": int(seed_index[i]),
                 "group": i // cfg.seeds,
-                "range": range_names[i // cfg.seeds],
-                "method": cfg.method,
+                "range": trainer.groups[i // cfg.seeds].range,
+                "method": trainer.groups[i // cfg.seeds].method,
                 "time": now - start,
                 "seed_steps_per_second": sps,
                 "curriculum/lambda1": _clean(lambdas[0][i]),

@@ -18,6 +18,7 @@ from arl_jax.curriculum import RULES
 
 # Values that live per seed in the TrainState, so one compiled program trains several at once.
 SWEEPABLE = {
+    "method": "sweep_method",
     "curriculum.lambda1": "curriculum.sweep_lambda1",
     "curriculum.lambda2": "curriculum.sweep_lambda2",
 }
@@ -71,7 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=V1,V2,...",
         help="train several values side by side in one program, --seeds seeds each; keys: "
         + ", ".join(SWEEPABLE)
-        + " (repeated flags are paired; 'none' for both: no discriminator check)",
+        + " (e.g. method=ours,r3l,lnt,reset_rl,oracle_rl; lambda flags are paired, apply to the "
+        "methods that read them (ours), and 'none' for both means no discriminator check)",
     )
     p.add_argument(
         "--resume",
@@ -151,7 +153,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(cpu_note(overrides, flags), file=sys.stderr)
                 config_file = "cpu"
             cfg = config_lib.load(config_file, overrides, **flags)
-            out = args.out or Path("runs") / f"{cfg.env}-{cfg.method}-{time.strftime('%Y%m%d-%H%M%S')}"
+            methods = "+".join(cfg.sweep_method) or cfg.method
+            out = args.out or Path("runs") / f"{cfg.env}-{methods}-{time.strftime('%Y%m%d-%H%M%S')}"
         from arl_jax.runner import train  # imports jax; after argument errors are reported
         from arl_jax.sharding import initialize_distributed
 

@@ -14,8 +14,8 @@ from flax import struct
 
 import envs
 from arl_jax import buffer as buffer_lib
-from arl_jax.config import Config, derived, lambda_groups
-from arl_jax.curriculum import Signals, get_rule
+from arl_jax.config import Config, derived
+from arl_jax.curriculum import Group, Methods, Signals, program_groups
 from arl_jax.discriminator import Discriminator, DiscriminatorState
 from arl_jax.evaluate import evaluate_policy
 from arl_jax.rnd import RND, RNDState
@@ -33,6 +33,7 @@ class Curriculum:
     trial_start: jax.Array  # () int32, forward-buffer slot of the current trial's first step
     lambda1: jax.Array  # () float32, per seed so one program can sweep ranges; NaN: no check
     lambda2: jax.Array  # () float32
+    method: jax.Array  # () int32, the seed's index into Trainer.methods (one program, several methods)
 
 
 @struct.dataclass
@@ -82,7 +83,8 @@ class Trainer:
     def __init__(self, cfg: Config, env: envs.Env | None = None):
         self.cfg = cfg
         self.env = env if env is not None else envs.make(cfg.env)
-        self.rule = get_rule(cfg.method)
+        self.groups = program_groups(cfg)
+        self.methods = Methods.of(self.groups)
         self.derived = derived(cfg, self.env.max_episode_steps)
         obs_size, act_size = self.env.observation_size, self.env.action_size
         dtype = jnp.dtype(cfg.compute_dtype)
@@ -92,8 +94,12 @@ class Trainer:
         self.forward_sac = SAC(
             obs_size, act_size, cfg.forward, dtype, entropy_backup=self.fixed_length_trials
         )
-        self.reset_sac = SAC(
-            obs_size, act_size, cfg.reset, dtype, entropy_backup=not self.rule.plain_reset_critic
+        plain = self.methods.rules[0].plain_reset_critic
+        self.reset_sac = SAC(obs_size, act_size, cfg.reset, dtype, entropy_backup=not plain)
+        # Where the program's methods disagree (LNT beside others), each seed's reset critic keeps or
+        # drops the entropy term by its own method.
+        self.mixed_reset_critics = cfg.reset.entropy_backup is None and self.methods.mixes(
+            lambda r: r.plain_reset_critic
         )
         self.rnd = RND(obs_size, cfg.rnd, dtype)
         self.disc = Discriminator(obs_size, act_size, cfg.disc, dtype)
@@ -103,21 +109,10 @@ class Trainer:
             cfg.forward.adam_b1,
             cfg.forward.adam_b2,
         ) == (cfg.reset.hidden_sizes, cfg.reset.adam_b1, cfg.reset.adam_b2)
-        self.max_reset_steps = self.rule.reset_phase_limit(self.derived.reset_steps, cfg.lnt.attempts)
-        if cfg.lnt.q_min is not None:
-            self.q_min = cfg.lnt.q_min
-        else:
-            horizon_value = sum(cfg.reset.discount**t for t in range(self.derived.reset_steps))
-            self.q_min = -(1.0 - cfg.lnt.safety) * horizon_value
-
-    @property
-    def groups(self) -> list[tuple[float | None, float | None]]:
-        """The success-probability ranges trained side by side (one without a sweep)."""
-        return lambda_groups(self.cfg.curriculum)
 
     @property
     def n_seeds(self) -> int:
-        """Seeds in the program: ``cfg.seeds`` for each range."""
+        """Seeds in the program: ``cfg.seeds`` for each group (method and range)."""
         return self.cfg.seeds * len(self.groups)
 
     def buffer_bytes(self) -> int:
@@ -132,21 +127,29 @@ class Trainer:
         index = jnp.tile(jnp.arange(self.cfg.seeds), len(self.groups))
         return jax.vmap(lambda i: jax.random.fold_in(base, i))(index)
 
+    def seed_groups(self) -> list[Group]:
+        """``[n_seeds]``: the group of each seed in the program (``cfg.seeds`` in a row per group)."""
+        return [g for g in self.groups for _ in range(self.cfg.seeds)]
+
     def seed_lambdas(self) -> tuple[jax.Array, jax.Array]:
         """``[n_seeds]`` lambda1 and lambda2 of each seed in the program (NaN: no check)."""
-        lambda1 = [_nan_if_none(g[0]) for g in self.groups for _ in range(self.cfg.seeds)]
-        lambda2 = [_nan_if_none(g[1]) for g in self.groups for _ in range(self.cfg.seeds)]
+        lambda1 = [_nan_if_none(g.lambda1) for g in self.seed_groups()]
+        lambda2 = [_nan_if_none(g.lambda2) for g in self.seed_groups()]
         return jnp.asarray(lambda1, jnp.float32), jnp.asarray(lambda2, jnp.float32)
+
+    def seed_methods(self) -> jax.Array:
+        """``[n_seeds]`` int32: each seed's index into ``methods``."""
+        return jnp.asarray([self.methods.index(g.method) for g in self.seed_groups()], jnp.int32)
 
     def init_all(self, mesh: jax.sharding.Mesh | None = None) -> TrainState:
         """Seed-stacked TrainState of the whole program; with ``mesh``, built sharded along its
         seed axis (each device allocates only its own seeds' buffers)."""
         out_shardings = None if mesh is None else seed_sharding(mesh)
         init = jax.jit(jax.vmap(self.init), out_shardings=out_shardings)
-        return init(self.seed_keys(), *self.seed_lambdas())
+        return init(self.seed_keys(), *self.seed_lambdas(), self.seed_methods())
 
-    def init(self, key: jax.Array, lambda1=None, lambda2=None) -> TrainState:
-        """A fresh TrainState for one seed."""
+    def init(self, key: jax.Array, lambda1=None, lambda2=None, method=0) -> TrainState:
+        """A fresh TrainState for one seed (of the program's first method unless ``method``)."""
         cfg = self.cfg
         k_forward, k_reset, k_rnd, k_disc, k_env, k_run = jax.random.split(key, 6)
         capacity = self.derived.buffer_capacity
@@ -167,6 +170,7 @@ class Trainer:
                 trial_start=zero,
                 lambda1=jnp.float32(_nan_if_none(cfg.curriculum.lambda1) if lambda1 is None else lambda1),
                 lambda2=jnp.float32(_nan_if_none(cfg.curriculum.lambda2) if lambda2 is None else lambda2),
+                method=jnp.int32(method),
             ),
             counters=Counters(zero, zero, zero, zero, zero, zero, jnp.zeros((), jnp.float32)),
             key=k_run,
@@ -174,8 +178,9 @@ class Trainer:
 
     def step(self, state: TrainState) -> tuple[TrainState, dict]:
         """One env step of the method's curriculum (Algorithm 1 for ``ours``) for one seed."""
-        cfg, env, der, rule = self.cfg, self.env, self.derived, self.rule
+        cfg, env, der, methods = self.cfg, self.env, self.derived, self.methods
         cur, cnt = state.curriculum, state.counters
+        method = cur.method
         (
             key,
             k_forward_act,
@@ -201,6 +206,7 @@ class Trainer:
         score_action = forward_action if cfg.curriculum.score_with_forward_action else reset_action
         disc_prob = self.disc.prob(state.disc, obs, score_action)
         in_reset = cur.phase == RESET
+        max_reset_steps, q_min = methods.limits(method, cfg, der.reset_steps)
         signals = Signals(
             disc_prob=disc_prob,
             lambda1=cur.lambda1,
@@ -209,14 +215,14 @@ class Trainer:
             in_initial_region=env.in_initial_region(state.env),
             reset_q=(
                 self.reset_sac.q_value(state.reset.critic_params, obs, forward_action)
-                if rule.uses_reset_q
+                if methods.uses_reset_q
                 else jnp.float32(0.0)
             ),
-            q_min=jnp.float32(self.q_min),
-            max_reset_steps=self.max_reset_steps,
+            q_min=q_min,
+            max_reset_steps=max_reset_steps,
         )
-        trial_begins = in_reset & rule.hand_over(signals)
-        abort = ~in_reset & ~warm & rule.abort_forward(signals)
+        trial_begins = in_reset & methods.pick(method, lambda r: r.hand_over(signals))
+        abort = ~in_reset & ~warm & methods.pick(method, lambda r: r.abort_forward(signals))
         forward_now = (~in_reset & ~abort) | trial_begins
         forward_steps_before = jnp.where(in_reset, 0, cur.phase_steps)
         reset_steps_before = jnp.where(in_reset, cur.phase_steps, 0)
@@ -231,9 +237,9 @@ class Trainer:
 
         # Buffers: each phase writes its own; nothing non-finite is stored.
         rnd_state = state.rnd
-        intrinsic, rnd_state, raw_bonus = self.rnd.reward(rnd_state, next_obs, wrote_reset)
-        if rule.reset_reward == "initial_region":
-            intrinsic = env.in_initial_region(next_env).astype(jnp.float32) - 1.0
+        novelty, rnd_state, raw_bonus = self.rnd.reward(rnd_state, next_obs, wrote_reset)
+        back_home = env.in_initial_region(next_env)
+        intrinsic = methods.pick(method, lambda r: r.reset_reward(novelty, back_home))
         trial_start = jnp.where(trial_begins, state.forward_buffer.ptr, cur.trial_start)
         task_reward = success.astype(jnp.float32)
         # Algorithm 1's trials have no terminal: reaching the goal is not the end of the task.
@@ -265,15 +271,14 @@ class Trainer:
 
         # Manual resets (counted in MR); a non-finite state is reset too, but counted apart.
         reset_steps_after = reset_steps_before + (~forward_now).astype(jnp.int32)
-        manual = (trial_ends & finite & rule.manual_reset_after_trial(outcome)) | (
-            wrote_reset
-            & rule.manual_reset_after_reset_step(
-                reset_steps_after, env.in_initial_region(next_env), self.max_reset_steps
-            )
+        after_trial = methods.pick(method, lambda r: r.manual_reset_after_trial(outcome))
+        after_reset_step = methods.pick(
+            method, lambda r: r.manual_reset_after_reset_step(reset_steps_after, back_home, max_reset_steps)
         )
+        manual = (trial_ends & finite & after_trial) | (wrote_reset & after_reset_step)
         must_reset = manual | ~finite
-        sampler = env.sample_valid_state if rule.manual_reset_to == "valid" else env.sample_initial_state
-        env_state = _select(must_reset, sampler(k_manual_reset), next_env)
+        fresh = methods.pick(method, lambda r: r.manual_reset_state(env, k_manual_reset))
+        env_state = _select(must_reset, fresh, next_env)
 
         continue_forward = forward_now & ~trial_ends
         curriculum = cur.replace(
@@ -308,6 +313,10 @@ class Trainer:
             jnp.maximum(labels, 0.0),
             (labels != buffer_lib.UNLABELLED).astype(jnp.float32),
         )
+        reset_hyper = self.reset_sac.hyper()
+        if self.mixed_reset_critics:
+            plain = methods.pick(method, lambda r: jnp.float32(r.plain_reset_critic))
+            reset_hyper = reset_hyper.replace(entropy_backup=1.0 - plain)
         if self.stack_roles:
             # One SAC update, of the role that acted (picked per seed), instead of both.
             role = _select(forward_now, state.forward, state.reset)
@@ -315,7 +324,7 @@ class Trainer:
                 role,
                 _select(forward_now, forward_batch, reset_batch),
                 jnp.where(forward_now, k_forward_update, k_reset_update),
-                _select(forward_now, self.forward_sac.hyper(), self.reset_sac.hyper()),
+                _select(forward_now, self.forward_sac.hyper(), reset_hyper),
             )
             new_forward, forward_metrics = new_role, role_metrics
             new_reset, reset_metrics = new_role, role_metrics
@@ -323,7 +332,9 @@ class Trainer:
             new_forward, forward_metrics = self.forward_sac.update(
                 state.forward, forward_batch, k_forward_update
             )
-            new_reset, reset_metrics = self.reset_sac.update(state.reset, reset_batch, k_reset_update)
+            new_reset, reset_metrics = self.reset_sac.update(
+                state.reset, reset_batch, k_reset_update, reset_hyper
+            )
         new_rnd, rnd_metrics = self.rnd.update(rnd_state, reset_batch.next_obs)
 
         new_state = TrainState(

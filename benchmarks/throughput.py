@@ -6,6 +6,11 @@ discriminator updates. Compile time is reported separately. Prints one JSON
 line per measurement and a table at the end.
 
     python benchmarks/throughput.py --env maze2d_1way --seeds 1,10,100
+
+With ``--methods ours,r3l,lnt,reset_rl,oracle_rl`` it times, for each seed count, the named
+methods in one program (``--seeds`` seeds each) against each in a program of its own (run one
+after another: their seed-steps over the sum of their times), and the method axis's own cost: the
+several-method program with every seed following the first method, against that method alone.
 """
 
 from __future__ import annotations
@@ -47,13 +52,19 @@ def median(xs: list[float]) -> float:
     return sorted(xs)[len(xs) // 2]
 
 
-def measure(cfg: config_lib.Config, repeats: int, loop_steps: int = 0) -> dict:
+def measure(
+    cfg: config_lib.Config, repeats: int, loop_steps: int = 0, first_seeds: int | None = None
+) -> dict:
     """The vmapped, scanned chunk's speed; with ``loop_steps``, also the per-seed Python loop's
     (``PythonLoop``), timed in turns with the chunk (one chunk, then ``loop_steps`` loop steps per
-    seed, ``repeats`` times), so a host whose speed drifts (a shared CPU) slows both alike."""
+    seed, ``repeats`` times), so a host whose speed drifts (a shared CPU) slows both alike. With
+    ``first_seeds``, only the program's first that many seeds run (one method of a method sweep)."""
     trainer = Trainer(cfg)
     check_memory(trainer, jax.devices()[0])
     state = trainer.init_all()
+    seeds = trainer.n_seeds
+    if first_seeds is not None:
+        state, seeds = jax.tree.map(lambda x: x[:first_seeds], state), first_seeds
     jax.block_until_ready(state)
 
     def run(s):
@@ -66,13 +77,14 @@ def measure(cfg: config_lib.Config, repeats: int, loop_steps: int = 0) -> dict:
     run_chunk = jax.jit(run, donate_argnums=0)
     compiled, compile_s, chunk_times, _ = compile_and_time(run_chunk, (state,), repeats, between)
     chunk_s = median(chunk_times)
-    memory = memory_per_seed(compiled, cfg.seeds)
+    memory = memory_per_seed(compiled, seeds)
     result = {
+        "program_seeds": seeds,
         "compile_s": compile_s,
         "chunk_s_median": chunk_s,
         "step_ms": 1e3 * chunk_s / cfg.chunk_steps,
-        "seed_steps_per_s": cfg.seeds * cfg.chunk_steps / chunk_s,
-        "turns_seed_steps_per_s": [cfg.seeds * cfg.chunk_steps / t for t in chunk_times],
+        "seed_steps_per_s": seeds * cfg.chunk_steps / chunk_s,
+        "turns_seed_steps_per_s": [seeds * cfg.chunk_steps / t for t in chunk_times],
         **memory,
     }
     if loop:
@@ -161,6 +173,68 @@ def device_peaks(size: int = 8192, repeats: int = 5) -> dict:
     return out
 
 
+def _config(args, seeds: int, overrides: list[str]) -> config_lib.Config:
+    return config_lib.load(
+        args.config,
+        [*args.set, *overrides],
+        env=args.env,
+        seeds=seeds,
+        chunk_steps=args.chunk,
+        eval_every=args.chunk,
+        steps=max(args.capacity, args.chunk),
+        warmup_steps=0,
+        buffer={"capacity": args.capacity},
+    )
+
+
+def compare_methods(args) -> int:
+    """Rows for the methods apart, together, and the method axis's cost (module docstring)."""
+    device = jax.devices()[0]
+    names = [m.strip() for m in args.methods.split(",") if m.strip()]
+    together = [f"sweep_method={','.join(names)}"]
+    summary = []
+    for n in [int(s) for s in args.seeds.split(",")]:
+        runs = [(f"{m} alone", [f"method={m}"], None) for m in names]
+        runs += [(f"{'+'.join(names)} together", together, None)]
+        runs += [(f"{names[0]} in the {len(names)}-method program", together, n)]
+        results = {}
+        for label, overrides, first in runs:
+            result = measure(_config(args, n, overrides), args.repeats, first_seeds=first)
+            results[label] = result
+            row = {
+                "benchmark": "methods",
+                "program": label,
+                "env": args.env,
+                "seeds_per_method": n,
+                "device": device.device_kind,
+                "command": " ".join(["python", *sys.argv]),
+                "overrides": args.set,
+                "versions": versions(),
+                **result,
+            }
+            print(json.dumps(row), flush=True)
+        apart_s = sum(results[f"{m} alone"]["chunk_s_median"] for m in names)
+        apart = len(names) * n * args.chunk / apart_s
+        joint = results[f"{'+'.join(names)} together"]
+        axis = results[f"{names[0]} in the {len(names)}-method program"]
+        alone = results[f"{names[0]} alone"]
+        summary.append(
+            (n, apart, joint["seed_steps_per_s"], axis["chunk_s_median"] / alone["chunk_s_median"] - 1)
+        )
+        for label, r in results.items():
+            print(
+                f"  {label:<40} {r['program_seeds']:>4} seeds {r['seed_steps_per_s']:>10,.0f} seed-steps/s"
+                f"  compile {r['compile_s']:.1f} s"
+            )
+    print(
+        f"\n{'seeds/method':>12} {'apart':>10} {'together':>10} {'ratio':>6} {'axis cost':>9}"
+        f"   ({device.device_kind})"
+    )
+    for n, apart, joint, axis_cost in summary:
+        print(f"{n:>12} {apart:>10,.0f} {joint:>10,.0f} {joint / apart:>5.2f}x {100 * axis_cost:>8.1f}%")
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="maze2d_1way")
@@ -178,7 +252,14 @@ def main(argv=None) -> int:
         help="also time the per-seed Python-loop version: STEPS env steps per seed after each timed chunk",
     )
     p.add_argument("--floor", action="store_true", help="also report XLA's cost analysis against the device")
+    p.add_argument(
+        "--methods",
+        help="comma-separated methods: time them in one program against one program each, and the "
+        "method axis's cost (see above)",
+    )
     args = p.parse_args(argv)
+    if args.methods:
+        return compare_methods(args)
 
     device = jax.devices()[0]
     peaks = device_peaks() if args.floor else {}
@@ -186,17 +267,7 @@ def main(argv=None) -> int:
         print(json.dumps({"benchmark": "device_peaks", "device": device.device_kind, **peaks}), flush=True)
     rows = []
     for n in [int(s) for s in args.seeds.split(",")]:
-        cfg = config_lib.load(
-            args.config,
-            args.set,
-            env=args.env,
-            seeds=n,
-            chunk_steps=args.chunk,
-            eval_every=args.chunk,
-            steps=max(args.capacity, args.chunk),
-            warmup_steps=0,
-            buffer={"capacity": args.capacity},
-        )
+        cfg = _config(args, n, [])
         try:
             result = measure(cfg, args.repeats, args.python_loop)
         except config_lib.ConfigError as e:

@@ -47,3 +47,20 @@ def test_breakdown_times_every_part_and_both_role_layouts(capsys):
     assert {"sac_update", "env_step", "select_role", "full_step", "sac_update_stacked_role"} <= set(rows)
     assert all(r["step_ms"] > 0 and r["seeds"] == 2 for r in rows.values())
     assert "rest (logic, fusion)" in out
+
+
+@pytest.mark.slow  # four compiles of the tiny step, about 60 s on two cores
+def test_methods_together_against_apart_and_the_method_axis(capsys):
+    argv = ["--config", "tiny", "--seeds", "2", "--chunk", "4", "--repeats", "2", "--capacity", "256"]
+    assert throughput.main([*argv, "--methods", "ours,oracle_rl"]) == 0
+    out = capsys.readouterr().out
+    rows = {r["program"]: r for r in (json.loads(line) for line in out.splitlines() if line.startswith("{"))}
+    seeds = {name: r["program_seeds"] for name, r in rows.items()}
+    assert seeds == {
+        "ours alone": 2,
+        "oracle_rl alone": 2,
+        "ours+oracle_rl together": 4,
+        "ours in the 2-method program": 2,
+    }
+    assert all(r["seed_steps_per_s"] > 0 for r in rows.values())
+    assert "axis cost" in out

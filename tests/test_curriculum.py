@@ -3,6 +3,7 @@
 import jax.numpy as jnp
 import pytest
 
+from arl_jax import config as config_lib
 from arl_jax.curriculum import RULES, Signals, band_contains, get_rule
 
 T = 5
@@ -17,8 +18,23 @@ def sig(c=0.5, steps=0, home=False, q=0.0, lambdas=(0.3, 0.7)):
         in_initial_region=jnp.bool_(home),
         reset_q=jnp.float32(q),
         q_min=jnp.float32(-10.0),
-        max_reset_steps=T,
+        max_reset_steps=jnp.int32(T),
     )
+
+
+class Env:
+    """Says which sampler a manual reset asked for."""
+
+    def sample_initial_state(self, key):
+        return "initial"
+
+    def sample_valid_state(self, key):
+        return "valid"
+
+
+def rewards(rule):
+    """The reset reward at novelty 0.25, back home and away."""
+    return [float(rule.reset_reward(jnp.float32(0.25), jnp.bool_(home))) for home in (True, False)]
 
 
 def yes(x):
@@ -40,7 +56,7 @@ def test_ours_hands_over_inside_the_band_or_after_t_reset():
     assert not yes(rule.manual_reset_after_trial(jnp.bool_(True)))
     assert not yes(rule.abort_forward(sig(q=-1e9)))
     assert not yes(rule.manual_reset_after_reset_step(jnp.int32(T), jnp.bool_(False), T))
-    assert rule.reset_reward == "rnd" and rule.manual_reset_to == "initial"
+    assert rewards(rule) == [0.25, 0.25] and rule.manual_reset_state(Env(), None) == "initial"
 
 
 def test_the_none_range_never_checks_the_discriminator():
@@ -57,7 +73,7 @@ def test_r3l_resets_for_exactly_t_reset_steps_and_ignores_c():
     assert yes(rule.hand_over(sig(0.0, steps=T)))
     assert yes(rule.manual_reset_after_trial(jnp.bool_(False)))
     assert not yes(rule.manual_reset_after_trial(jnp.bool_(True)))
-    assert rule.reset_reward == "rnd"
+    assert rewards(rule) == [0.25, 0.25]
 
 
 @pytest.mark.parametrize("name, target", [("reset_rl", "initial"), ("oracle_rl", "valid")])
@@ -67,7 +83,7 @@ def test_episodic_methods_reset_manually_after_every_episode(name, target):
     assert yes(rule.hand_over(sig(0.0, steps=0)))
     assert yes(rule.manual_reset_after_trial(jnp.bool_(True)))
     assert yes(rule.manual_reset_after_trial(jnp.bool_(False)))
-    assert rule.manual_reset_to == target
+    assert rule.manual_reset_state(Env(), None) == target
 
 
 def test_lnt_aborts_on_low_reset_value_and_resets_manually_only_when_it_cannot_return():
@@ -79,5 +95,7 @@ def test_lnt_aborts_on_low_reset_value_and_resets_manually_only_when_it_cannot_r
     assert yes(rule.manual_reset_after_reset_step(jnp.int32(T), jnp.bool_(False), T))
     assert not yes(rule.manual_reset_after_reset_step(jnp.int32(T), jnp.bool_(True), T))
     assert not yes(rule.manual_reset_after_reset_step(jnp.int32(T - 1), jnp.bool_(False), T))
-    assert rule.reset_reward == "initial_region"
-    assert rule.reset_phase_limit(T, 3) == 3 * T and RULES["ours"].reset_phase_limit(T, 3) == T
+    assert rewards(rule) == [0.0, -1.0]
+    cfg = config_lib.load(None, ["lnt.attempts=3", "reset.discount=0.5", "lnt.safety=0.3"])
+    assert rule.reset_phase_limit(cfg, T) == 3 * T and RULES["ours"].reset_phase_limit(cfg, T) == T
+    assert rule.abort_threshold(cfg, 2) == pytest.approx(-0.7 * 1.5)  # -(1 - safety)(1 + 0.5)

@@ -14,21 +14,29 @@ def swept_run(tmp_path_factory):
         [
             "--config", "tiny", "--out", str(out), "--no-progress", "--seeds", "2",
             "--sweep", "curriculum.lambda1=none,0.3", "--sweep", "curriculum.lambda2=none,0.7",
+            "--sweep", "method=ours,r3l",
         ]
     )  # fmt: skip
     assert code == 0
     return out
 
 
-def test_a_sweep_trains_every_range_side_by_side(swept_run):
+def test_a_sweep_trains_every_method_and_range_side_by_side(swept_run):
     rows = [json.loads(line) for line in (swept_run / "metrics.jsonl").read_text().splitlines()]
     last = [r for r in rows if r["step"] == 400]
-    assert sorted((r["range"], r["seed"]) for r in last) == [
-        ("0.3/0.7", 0),
-        ("0.3/0.7", 1),
-        ("none", 0),
-        ("none", 1),
+    # The lambda sweep applies to ours; r3l reads no range and trains once.
+    assert sorted((r["method"], r["range"], r["seed"]) for r in last) == [
+        ("ours", "0.3/0.7", 0),
+        ("ours", "0.3/0.7", 1),
+        ("ours", "none", 0),
+        ("ours", "none", 1),
+        ("r3l", "0.3/0.7", 0),
+        ("r3l", "0.3/0.7", 1),
     ]
+    meta = json.loads((swept_run / "config.json").read_text())
+    assert meta["groups"] == ["ours none", "ours 0.3/0.7", "r3l"]
+    # R3L's reset phases always run T_reset (50) steps too.
+    assert all(r["curriculum/reset_length"] in (None, 50.0) for r in last if r["method"] == "r3l")
     none = [r for r in last if r["range"] == "none"]
     assert all(r["curriculum/lambda1"] is None for r in none)
     # Without the discriminator's check every reset phase runs its full T_reset (50) steps.
@@ -41,12 +49,18 @@ def test_a_sweep_trains_every_range_side_by_side(swept_run):
 
 def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
     assert plot.main([str(swept_run), "--out", str(tmp_path)]) == 0
-    for name in ("curves.png", "results.md", "results.csv", f"curriculum_{swept_run.name}_0.3-0.7.png"):
+    figure = f"curriculum_{swept_run.name}_ours_0.3-0.7.png"
+    for name in ("curves.png", "results.md", "results.csv", "table2.md", figure):
         assert (tmp_path / name).stat().st_size > 1000 or name.endswith((".md", ".csv"))
-    # One curriculum figure per range with a band; none for the "none" range.
-    assert [p.name for p in tmp_path.glob("curriculum_*.png")] == [f"curriculum_{swept_run.name}_0.3-0.7.png"]
+    # One curriculum figure per group whose reset phase reads a band: not ours' "none", not r3l.
+    assert [p.name for p in tmp_path.glob("curriculum_*.png")] == [figure]
     table = (tmp_path / "results.md").read_text()
-    assert "ours [none]" in table and "ours [0.3/0.7]" in table and "± " in table
+    assert "ours [none]" in table and "ours [0.3/0.7]" in table and "| r3l |" in table and "± " in table
+    # Table II's layout: a row per method, AS, SR, MR and the step per task.
+    lines = (tmp_path / "table2.md").read_text().splitlines()
+    assert lines[0] == "| method | maze2d_1way AS | maze2d_1way SR | maze2d_1way MR | maze2d_1way step |"
+    assert [line.split(" | ")[0] for line in lines[2:]] == ["| ours [0.3/0.7]", "| ours [none]", "| r3l"]
+    assert all(line.endswith("| 400 (2 seeds) |") for line in lines[2:])
 
 
 def test_runs_of_one_method_keep_their_own_labels(tmp_path, capsys):

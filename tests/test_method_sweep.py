@@ -1,0 +1,83 @@
+"""Several methods in one compiled program: each seed follows its own method's rule exactly."""
+
+import jax
+import numpy as np
+import pytest
+
+from arl_jax import config as config_lib
+from arl_jax.curriculum import Group, Methods, group_labels, program_groups
+from arl_jax.trainer import Trainer
+
+# LNT (plain reset critic, early abort, home reward, manual reset after a reset phase), oracle_rl
+# (no reset phase, resets to valid states) and ours (C's band): every answer a rule gives differs.
+METHODS = ("ours", "lnt", "oracle_rl")
+OVERRIDES = ["seeds=2", "steps=300", "buffer.capacity=300", "lnt.q_min=0.0"]
+
+
+def _trained(overrides):
+    trainer = Trainer(config_lib.load("tiny", [*OVERRIDES, *overrides]))
+    chunk = jax.jit(jax.vmap(trainer.chunk))
+    state, history = trainer.init_all(), []
+    for _ in range(3):
+        state, metrics = chunk(state)
+        history.append(metrics)
+    metrics = jax.tree.map(lambda *xs: np.concatenate(xs, axis=1), *history)
+    return trainer, jax.device_get(state), metrics
+
+
+def _seeds(tree, rows):
+    return jax.tree.map(lambda x: np.asarray(x)[rows], tree)
+
+
+@pytest.fixture(scope="module")
+def together():
+    return _trained([f"sweep_method={','.join(METHODS)}"])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_seed_inside_a_several_method_program_equals_it_in_a_program_of_its_own(together, method):
+    trainer, state, metrics = together
+    rows = [i for i, g in enumerate(trainer.seed_groups()) if g.method == method]
+    alone_trainer, alone_state, alone_metrics = _trained([f"method={method}"])
+    assert len(rows) == alone_trainer.n_seeds == 2
+    mine = _seeds(state, rows).replace(curriculum=_seeds(state, rows).curriculum.replace(method=None))
+    alone = alone_state.replace(curriculum=alone_state.curriculum.replace(method=None))
+    # Equal to float32 rounding: XLA may vectorise a sum (a loss, a contact force) in another order
+    # for another seed count, which moves a last bit; a seed following another rule differs at once.
+    close = dict(rtol=1e-5, atol=1e-6)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, **close), mine, alone)  # all of it
+    for key, values in alone_metrics.items():
+        np.testing.assert_allclose(_seeds(metrics[key], rows), values, **close, err_msg=key)
+    assert int(state.counters.env_steps[rows[0]]) == 300
+    if method == "lnt":  # the test means something only if the rules did their own things
+        assert np.nansum(metrics["curriculum/abort"][rows]) > 0
+    if method == "oracle_rl":
+        assert np.all(metrics["curriculum/forward_fraction"][rows] == 1.0)
+
+
+def test_groups_labels_and_the_method_index():
+    cfg = config_lib.load(
+        "tiny",
+        ["sweep_method=r3l,ours", "curriculum.sweep_lambda1=none,0.2", "curriculum.sweep_lambda2=none,0.6"],
+    )
+    groups = program_groups(cfg)
+    assert groups == [Group("r3l", 0.3, 0.7), Group("ours", None, None), Group("ours", 0.2, 0.6)]
+    assert group_labels(groups) == ["r3l", "ours none", "ours 0.2/0.6"]
+    assert group_labels([Group("ours", 0.3, 0.7)]) == ["ours"]
+    assert [r.name for r in Methods.of(groups).rules] == ["r3l", "ours"]
+    trainer = Trainer(cfg)
+    assert trainer.n_seeds == 3 * cfg.seeds
+    np.testing.assert_array_equal(trainer.seed_methods(), [0, 0, 1, 1, 1, 1])
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["sweep_method=ours,ppo"], "unknown method 'ppo'"),
+        (["sweep_method=ours,ours"], "names a method twice"),
+        (["sweep_method=r3l,lnt", "curriculum.sweep_lambda1=0.1,0.2"], "lambda sweep changes only"),
+    ],
+)
+def test_bad_method_sweeps_are_one_line_errors(overrides, message):
+    with pytest.raises(config_lib.ConfigError, match=message):
+        program_groups(config_lib.load("tiny", overrides))
