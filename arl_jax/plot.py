@@ -181,11 +181,19 @@ def _cell(values: list[float], digits: int) -> str:
     return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}" if values else "-"
 
 
+TABLE2_ORDER = ("reset_rl", "oracle_rl", "lnt", "r3l", "ours")  # the paper's rows, top to bottom
+
+
+def _table2_rank(label: str) -> tuple[int, str]:
+    base = label.split(" ")[0]
+    return (TABLE2_ORDER.index(base) if base in TABLE2_ORDER else len(TABLE2_ORDER), label)
+
+
 def table2(table: list[dict]) -> str:
-    """The paper's Table II layout from :func:`results_table`'s entries: one row per method, AS, SR
-    and MR of each env, and the step they are read at."""
+    """The paper's Table II layout from :func:`results_table`'s entries: one row per method (in the
+    paper's order), AS, SR and MR of each env, and the step they are read at."""
     env_names = sorted({t["env"] for t in table})
-    methods = list(dict.fromkeys(t["method"] for t in table))
+    methods = sorted({t["method"] for t in table}, key=_table2_rank)
     cells = {(t["method"], t["env"]): t for t in table}
     header = "| method | " + " | ".join(f"{e} AS | {e} SR | {e} MR | {e} step" for e in env_names) + " |"
     lines = [header, "| --- |" + " --- | --- | --- | --- |" * len(env_names)]
@@ -200,7 +208,7 @@ def table2(table: list[dict]) -> str:
                 f"{t['AS_mean']:.1f} ± {t['AS_std']:.1f}",
                 f"{t['SR_mean']:.2f} ± {t['SR_std']:.2f}",
                 f"{t['MR_mean']:.0f} ± {t['MR_std']:.0f}",
-                f"{t['steps']:,} ({t['seeds']} seeds)",
+                f"{t['steps']:,} ({t['seeds']} seed{'s' if t['seeds'] != 1 else ''})",
             ]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"

@@ -59,7 +59,7 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
     # Table II's layout: a row per method, AS, SR, MR and the step per task.
     lines = (tmp_path / "table2.md").read_text().splitlines()
     assert lines[0] == "| method | maze2d_1way AS | maze2d_1way SR | maze2d_1way MR | maze2d_1way step |"
-    assert [line.split(" | ")[0] for line in lines[2:]] == ["| ours [0.3/0.7]", "| ours [none]", "| r3l"]
+    assert [line.split(" | ")[0] for line in lines[2:]] == ["| r3l", "| ours [0.3/0.7]", "| ours [none]"]
     assert all(line.endswith("| 400 (2 seeds) |") for line in lines[2:])
 
 
