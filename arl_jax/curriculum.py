@@ -42,18 +42,40 @@ def band_contains(prob: jax.Array, lambda1: jax.Array, lambda2: jax.Array) -> ja
     return (prob >= lambda1) & (prob <= lambda2)
 
 
+RESET, FORWARD = 0, 1  # the phase a seed is in
+
+
+@struct.dataclass
+class Curriculum:
+    """A seed's place in the alternation of reset phases and trials, and its method's settings."""
+
+    phase: jax.Array  # () int32, RESET or FORWARD
+    phase_steps: jax.Array  # () int32, steps taken in the current phase
+    trial: jax.Array  # () int32, id of the current (or next) trial
+    trial_start: jax.Array  # () int32, forward-buffer slot of the current trial's first step
+    lambda1: jax.Array  # () float32, per seed so one program can sweep ranges; NaN: no check
+    lambda2: jax.Array  # () float32
+    method: jax.Array  # () int32, the seed's index into the program's Methods
+
+
 @struct.dataclass
 class Signals:
-    """What a rule may look at (one seed, one step)."""
+    """What a rule measures (one seed, one step)."""
 
     disc_prob: jax.Array  # () C(s, a) at the current state
-    lambda1: jax.Array  # () lowest allowed success probability (NaN: no check)
-    lambda2: jax.Array  # () highest allowed success probability (NaN: no check)
     reset_steps: jax.Array  # () int32, reset steps taken in this reset phase
     in_initial_region: jax.Array  # () bool, the current state is back where the task starts
     reset_q: jax.Array  # () Q_reset(s, a_forward), for LNT's early abort
-    q_min: jax.Array  # () LNT's abort threshold
+
+
+@struct.dataclass
+class Limits:
+    """What a rule compares the signals with (one seed): its range and its method's thresholds."""
+
+    lambda1: jax.Array  # () lowest allowed success probability (NaN: no check)
+    lambda2: jax.Array  # () highest allowed success probability (NaN: no check)
     max_reset_steps: jax.Array  # () int32, the longest reset phase
+    q_min: jax.Array  # () LNT's abort threshold (NaN for the other methods)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,12 +97,12 @@ class Rule:
         """q_min of :meth:`abort_forward` (NaN where the method never aborts)."""
         return float("nan")
 
-    def hand_over(self, sig: Signals) -> jax.Array:
+    def hand_over(self, sig: Signals, lim: Limits) -> jax.Array:
         """True where the reset phase ends now and the forward policy acts this step."""
-        in_band = band_contains(sig.disc_prob, sig.lambda1, sig.lambda2)
-        return in_band | (sig.reset_steps >= sig.max_reset_steps)
+        in_band = band_contains(sig.disc_prob, lim.lambda1, lim.lambda2)
+        return in_band | (sig.reset_steps >= lim.max_reset_steps)
 
-    def abort_forward(self, sig: Signals) -> jax.Array:
+    def abort_forward(self, sig: Signals, lim: Limits) -> jax.Array:
         """True where a running forward phase stops before acting (its trial fails)."""
         return jnp.zeros((), bool)
 
@@ -89,7 +111,7 @@ class Rule:
         return ~success
 
     def manual_reset_after_reset_step(
-        self, reset_steps: jax.Array, in_initial_region: jax.Array, max_reset_steps: jax.Array
+        self, reset_steps: jax.Array, in_initial_region: jax.Array, lim: Limits
     ) -> jax.Array:
         """True where the reset step just taken ends in a manual reset (``reset_steps`` counts it)."""
         return jnp.zeros((), bool)
@@ -107,8 +129,8 @@ class Rule:
 class R3L(Rule):
     reads_band: bool = False
 
-    def hand_over(self, sig: Signals) -> jax.Array:
-        return sig.reset_steps >= sig.max_reset_steps
+    def hand_over(self, sig: Signals, lim: Limits) -> jax.Array:
+        return sig.reset_steps >= lim.max_reset_steps
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,7 +138,7 @@ class Episodic(Rule):
     reads_band: bool = False
     has_reset_phase: bool = False
 
-    def hand_over(self, sig: Signals) -> jax.Array:
+    def hand_over(self, sig: Signals, lim: Limits) -> jax.Array:
         return jnp.ones((), bool)
 
     def manual_reset_after_trial(self, success: jax.Array) -> jax.Array:
@@ -147,17 +169,17 @@ class LNT(Rule):
         never_back = sum(cfg.reset.discount**t for t in range(reset_steps))
         return -(1.0 - cfg.lnt.safety) * never_back
 
-    def hand_over(self, sig: Signals) -> jax.Array:
-        return sig.in_initial_region | (sig.reset_steps >= sig.max_reset_steps)
+    def hand_over(self, sig: Signals, lim: Limits) -> jax.Array:
+        return sig.in_initial_region | (sig.reset_steps >= lim.max_reset_steps)
 
-    def abort_forward(self, sig: Signals) -> jax.Array:
-        return sig.reset_q < sig.q_min
+    def abort_forward(self, sig: Signals, lim: Limits) -> jax.Array:
+        return sig.reset_q < lim.q_min
 
     def manual_reset_after_trial(self, success: jax.Array) -> jax.Array:
         return jnp.zeros((), bool)
 
-    def manual_reset_after_reset_step(self, reset_steps, in_initial_region, max_reset_steps):
-        return (reset_steps >= max_reset_steps) & ~in_initial_region
+    def manual_reset_after_reset_step(self, reset_steps, in_initial_region, lim):
+        return (reset_steps >= lim.max_reset_steps) & ~in_initial_region
 
     def reset_reward(self, novelty: jax.Array, back_in_initial_region: jax.Array) -> jax.Array:
         """0 back in the initial region, -1 elsewhere (LNT's reset task)."""
@@ -260,8 +282,11 @@ class Methods:
             return answers[0]
         return jax.tree.map(lambda *xs: jax.lax.select_n(method, *map(jnp.asarray, xs)), *answers)
 
-    def limits(self, method: jax.Array, cfg: Config, reset_steps: int) -> tuple[jax.Array, jax.Array]:
-        """The seed's longest reset phase and abort threshold."""
-        longest = self.pick(method, lambda r: jnp.int32(r.reset_phase_limit(cfg, reset_steps)))
-        q_min = self.pick(method, lambda r: jnp.float32(r.abort_threshold(cfg, reset_steps)))
-        return longest, q_min
+    def limits(self, cur: Curriculum, cfg: Config, reset_steps: int) -> Limits:
+        """The seed's range and its method's thresholds (``reset_steps`` is T_reset)."""
+        return Limits(
+            lambda1=cur.lambda1,
+            lambda2=cur.lambda2,
+            max_reset_steps=self.pick(cur.method, lambda r: jnp.int32(r.reset_phase_limit(cfg, reset_steps))),
+            q_min=self.pick(cur.method, lambda r: jnp.float32(r.abort_threshold(cfg, reset_steps))),
+        )

@@ -1,72 +1,26 @@
-"""Episodic evaluation of the deterministic forward policy: AS and SR.
-
-AS (average episode steps) is the mean number of steps to success, counting
-the horizon for a failed episode; SR is the fraction of episodes that succeed.
-An episode that starts inside the goal region succeeds in 0 steps.
+"""Command line: AS and SR of a checkpoint's deterministic forward policy, its curriculum heatmap
+and a video: ``python -m arl_jax.evaluate RUN_DIR_OR_CHECKPOINT [--episodes N] [--seed-index i]
+[--heatmap F] [--video F.mp4]``. The rollouts themselves are :mod:`arl_jax.rollout`'s, through
+:meth:`Trainer.evaluate` (the evaluation training logs).
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
-from collections.abc import Callable
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from envs import Env, EnvState
-
-
-def rollout_first_success(
-    env: Env,
-    policy: Callable[[jax.Array], jax.Array],
-    states: EnvState,
-    horizon: int,
-) -> jax.Array:
-    """Step at which each of a batch of episodes first succeeds: ``[E]`` int32, ``horizon + 1`` if never.
-
-    Stops as soon as every episode has succeeded, so a good policy evaluates fast.
-    """
-    never = horizon + 1
-    first = jnp.where(jax.vmap(env.success)(states), 0, never).astype(jnp.int32)
-
-    def cond(carry):
-        t, _, first = carry
-        return (t < horizon) & jnp.any(first == never)
-
-    def body(carry):
-        t, state, first = carry
-        state = jax.vmap(env.step)(state, policy(state.obs))
-        newly = jax.vmap(env.success)(state) & (first == never)
-        return t + 1, state, jnp.where(newly, t + 1, first)
-
-    return jax.lax.while_loop(cond, body, (jnp.int32(0), states, first))[2]
-
-
-def evaluate_policy(
-    env: Env,
-    policy: Callable[[jax.Array], jax.Array],
-    key: jax.Array,
-    episodes: int,
-    horizon: int,
-    initial: str = "valid",
-) -> dict[str, jax.Array]:
-    """AS and SR of ``policy`` from ``episodes`` initial states (``valid`` uniform, or ``initial``)."""
-    sampler = {"valid": env.sample_valid_state, "initial": env.sample_initial_state}[initial]
-    states = jax.vmap(sampler)(jax.random.split(key, episodes))
-    first = rollout_first_success(env, policy, states, horizon)
-    return {
-        "avg_steps": jnp.mean(jnp.minimum(first, horizon).astype(jnp.float32)),
-        "success_rate": jnp.mean((first <= horizon).astype(jnp.float32)),
-    }
+from arl_jax import checkpoint as checkpoint_lib
+from arl_jax import config as config_lib
+from arl_jax.trainer import Trainer
 
 
 def _load(target: Path, seed_index: int | None):
     """Config, trainer and the agents' state of a run directory or one checkpoint step folder."""
-    from arl_jax import checkpoint as checkpoint_lib
-    from arl_jax import config as config_lib
-    from arl_jax.trainer import Trainer
-
     run_dir, step = target, None
     if (target / "_CHECKPOINT_METADATA").exists() or target.parent.name == "checkpoints":
         run_dir, step = target.parent.parent, int(target.name)
@@ -98,16 +52,7 @@ def _load(target: Path, seed_index: int | None):
     return cfg, trainer, state, step
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m arl_jax.evaluate RUN_DIR_OR_CHECKPOINT [--episodes N] [--seed-index i] [--heatmap F]
-    [--video F.mp4]``."""
-    import argparse
-    import sys
-
-    import numpy as np
-
-    from arl_jax.checkpoint import CheckpointError
-
+def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m arl_jax.evaluate",
         description="AS and SR of a checkpoint's deterministic forward policy.",
@@ -124,6 +69,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--video", type=Path, help="MP4 of the deterministic forward policy (one seed)")
     p.add_argument("--video-episodes", type=int, default=3, help="episodes in the video, from uniform starts")
     p.add_argument("--key", type=int, default=0, help="random seed of the evaluation")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line (module docstring); 2 on a bad argument or an unreadable checkpoint."""
+    p = _parser()
     args = p.parse_args(argv)
     import absl.logging
 
@@ -140,14 +91,14 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     try:
         cfg, trainer, state, step = _load(args.target, args.seed_index)
-    except CheckpointError as e:
+    except checkpoint_lib.CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     seeds = range(trainer.n_seeds) if args.seed_index is None else [args.seed_index]
     pick = np.asarray(list(seeds))
     state = jax.tree.map(lambda x: x[pick], state)
     if args.episodes is not None or not (args.heatmap or args.video):
-        _print_table(cfg, trainer, state, pick, step, args.episodes or 100, args.key)
+        _print_table(trainer, state, pick, step, args.episodes or 100, args.key)
     from envs.render import RenderError
 
     try:
@@ -169,44 +120,41 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _print_table(cfg, trainer, state, pick, step: int, episodes: int, seed: int) -> None:
-    """AS and SR per seed and as mean ± std, from uniform valid starts and the initial distribution."""
-    import numpy as np
-
-    env, sac, horizon = trainer.env, trainer.forward_sac, trainer.env.max_episode_steps
-
-    def one_seed(s, key):
-        policy = lambda obs: sac.deterministic_action(s.forward.actor_params, obs)  # noqa: E731
-        k_valid, k_initial = jax.random.split(key)
-        return (
-            evaluate_policy(env, policy, k_valid, episodes, horizon, "valid"),
-            evaluate_policy(env, policy, k_initial, episodes, horizon, "initial"),
-        )
-
+def _print_table(trainer: Trainer, state, pick, step: int, episodes: int, seed: int) -> None:
+    """AS and SR per seed and as mean ± std, from uniform valid starts and the initial distribution
+    (a method column where the run trains several)."""
     keys = jax.random.split(jax.random.PRNGKey(seed), len(pick))
-    valid, initial = jax.device_get(jax.jit(jax.vmap(one_seed))(state, keys))
-    print(f"{cfg.env} {cfg.method}, checkpoint step {step:,}, {episodes} episodes per seed")
-    print(f"{'seed':>5} {'AS uniform':>11} {'SR uniform':>11} {'AS initial':>11} {'SR initial':>11}")
-    for i, seed in enumerate(pick):
+    result = jax.device_get(jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s, k, episodes)))(state, keys))
+    valid = {m: result[f"eval/{m}"] for m in ("avg_steps", "success_rate")}
+    initial = {m: result[f"eval_deployed/{m}"] for m in ("avg_steps", "success_rate")}
+    methods = [trainer.seed_groups()[i].method for i in pick]
+    several = len(trainer.methods.rules) > 1
+    names = ",".join(r.name for r in trainer.methods.rules)
+    print(f"{trainer.cfg.env} {names}, checkpoint step {step:,}, {episodes} episodes per seed")
+    column = f" {'method':<10}" if several else ""
+    print(f"{'seed':>5}{column} {'AS uniform':>11} {'SR uniform':>11} {'AS initial':>11} {'SR initial':>11}")
+    for i, index in enumerate(pick):
+        method = f" {methods[i]:<10}" if several else ""
         print(
-            f"{seed:>5} {valid['avg_steps'][i]:>11.1f} {valid['success_rate'][i]:>11.2f} "
+            f"{index:>5}{method} {valid['avg_steps'][i]:>11.1f} {valid['success_rate'][i]:>11.2f} "
             f"{initial['avg_steps'][i]:>11.1f} {initial['success_rate'][i]:>11.2f}"
         )
 
     def ms(x):
         return f"{np.mean(x):.2f} ± {np.std(x):.2f}"
 
-    print(
-        f"{'mean':>5} {ms(valid['avg_steps']):>11} {ms(valid['success_rate']):>11} "
-        f"{ms(initial['avg_steps']):>11} {ms(initial['success_rate']):>11}"
-    )
+    for name in dict.fromkeys(methods):
+        rows = np.asarray([m == name for m in methods])
+        label = f" {name:<10}" if several else ""
+        print(
+            f"{'mean':>5}{label} {ms(valid['avg_steps'][rows]):>11} {ms(valid['success_rate'][rows]):>11} "
+            f"{ms(initial['avg_steps'][rows]):>11} {ms(initial['success_rate'][rows]):>11}"
+        )
 
 
 def _video(trainer, state, path: Path, episodes: int, key: int, max_fps: float = 30.0) -> int:
     """Render ``episodes`` rollouts of one seed's deterministic forward policy from uniform valid
     starts, each until its first success (held for half a second) or the horizon."""
-    import numpy as np
-
     from envs.render import render_frames, write_video
 
     env, sac = trainer.env, trainer.forward_sac
@@ -244,7 +192,6 @@ def _heatmap(trainer, state, path: Path, step: int) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     probe, grid = trainer.env.probe_states()
     keys = jax.random.split(jax.random.PRNGKey(1), state.counters.env_steps.shape[0])
@@ -279,6 +226,4 @@ def _unwritable(path: Path) -> str | None:
 
 
 if __name__ == "__main__":
-    import sys
-
     sys.exit(main())

@@ -7,12 +7,11 @@ to the host between chunks.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import platform
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import jax
@@ -20,115 +19,16 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from arl_jax import __version__, metrics_file, sharding
 from arl_jax import checkpoint as checkpoint_lib
+from arl_jax import sharding
 from arl_jax.config import Config, ConfigError, to_dict
 from arl_jax.curriculum import group_labels
+from arl_jax.host import check_memory, reduce_chunk, versions
+from arl_jax.metric_log import MetricLog, TensorBoard, seed_rows
+from arl_jax.run_dir import RunDirectory
 from arl_jax.trainer import Trainer
 
 EVAL_KEY_TAG = 0x5EED  # separates evaluation keys from training keys
-
-
-def versions() -> dict[str, str]:
-    import flax
-    import mujoco
-    import optax
-
-    return {
-        "arl_jax": __version__,
-        "jax": jax.__version__,
-        "mujoco": mujoco.__version__,
-        "flax": flax.__version__,
-        "optax": optax.__version__,
-        "python": platform.python_version(),
-    }
-
-
-def available_memory(device: jax.Device) -> int | None:
-    """Bytes a new allocation may take on ``device`` (None if unknown)."""
-    if device.platform == "cpu":
-        import psutil
-
-        return psutil.virtual_memory().available
-    stats = device.memory_stats() or {}
-    if "bytes_limit" in stats:
-        return stats["bytes_limit"] - stats.get("bytes_in_use", 0)
-    return None
-
-
-def check_memory(trainer: Trainer, device: jax.Device, n_devices: int = 1) -> None:
-    """Fail before allocating when the buffers cannot fit (each of ``n_devices`` holds its share)."""
-    need = trainer.buffer_bytes() / n_devices
-    have = available_memory(device)
-    if have is not None and need > 0.8 * have:
-        per_slot = need * n_devices / (2 * trainer.n_seeds * trainer.derived.buffer_capacity)
-        fits = int(0.8 * have * n_devices / (2 * trainer.n_seeds * per_slot))
-        raise ConfigError(
-            f"replay buffers need {need / 2**30:.1f} GiB per device ({trainer.n_seeds} seeds x 2 buffers x "
-            f"{trainer.derived.buffer_capacity:,} transitions) but {device.platform} has "
-            f"{have / 2**30:.1f} GiB free; use fewer seeds or --set buffer.capacity={fits:,}".replace(",", "")
-        )
-
-
-def reduce_chunk(metrics: dict) -> dict:
-    """Per seed, the sum and count of non-NaN values over the chunk's steps."""
-    return {
-        k: (jnp.nansum(v, axis=-1), jnp.sum(~jnp.isnan(v), axis=-1).astype(jnp.float32))
-        for k, v in metrics.items()
-    }
-
-
-class MetricLog:
-    """Accumulates chunk metrics between log steps; writes metrics.jsonl rows."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.sums: dict[str, np.ndarray] = {}
-        self.counts: dict[str, np.ndarray] = {}
-
-    def add(self, reduced: dict) -> None:
-        for k, (s, c) in sharding.to_host(reduced).items():
-            self.sums[k] = self.sums.get(k, 0.0) + s
-            self.counts[k] = self.counts.get(k, 0.0) + c
-
-    def means(self, clear: bool = True) -> dict[str, np.ndarray]:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out = {k: self.sums[k] / self.counts[k] for k in self.sums}
-        if clear:
-            self.sums, self.counts = {}, {}
-        return out
-
-    def write(self, rows: list[dict]) -> None:
-        metrics_file.append_rows(self.path, rows)
-
-
-def _clean(value):
-    value = float(value)
-    return None if math.isnan(value) else value
-
-
-class TensorBoard:
-    """Scalar means over the seeds of each group (method and range), as TensorBoard event files in
-    the run directory; tags are prefixed with the group's label where a program has several."""
-
-    def __init__(self, run_dir: Path, labels: list[str]):
-        from tensorboardX import SummaryWriter
-
-        self.writer = SummaryWriter(str(run_dir))
-        self.labels = labels
-
-    def write(self, rows: list[dict], step: int) -> None:
-        for index, label in enumerate(self.labels):
-            group = [r for r in rows if r["group"] == index]
-            prefix = f"{label}/" if len(self.labels) > 1 else ""
-            for key in group[0]:
-                values = [r[key] for r in group if isinstance(r.get(key), (int, float))]
-                if values and key not in ("step", "seed", "group"):
-                    self.writer.add_scalar(prefix + key, float(np.mean(values)), step)
-        self.writer.flush()
-
-    def close(self) -> None:
-        self.writer.close()
 
 
 class StopRequest:
@@ -182,20 +82,6 @@ def wait_for(tree) -> None:
         time.sleep(0.005)  # at most this much later than a blocking wait, per chunk
 
 
-def _truncate_rows(path: Path, after_step: int) -> None:
-    """Drop metric rows logged after ``after_step`` (written after the checkpoint a run resumes from)
-    and the rows a stop wrote (the resumed run logs that interval in full at its next log step)."""
-    if not path.exists():
-        return
-    lines, torn = metrics_file.read_lines(path)
-    if torn:
-        print(f"{path}: dropped a torn last line ({len(torn)} bytes, cut off mid-write)", file=sys.stderr)
-    kept = [
-        line for line in lines if (row := json.loads(line))["step"] <= after_step and not row.get("stopped")
-    ]
-    path.write_text("".join(line + "\n" for line in kept))
-
-
 CHUNK_TARGET_S = 3.0  # wall time a shortened chunk aims at
 
 
@@ -225,233 +111,248 @@ def chunk_for(cfg: Config, step_s: float, target_s: float = CHUNK_TARGET_S) -> i
     return max(fitting, default=1)
 
 
+def sized_for_this_machine(cfg: Config, resume: bool) -> tuple[Config, Trainer]:
+    """The config and its trainer; on a CPU (``chunk_auto``), with chunks short enough that
+    progress shows and a stop comes within seconds."""
+    trainer = Trainer(cfg)
+    if not cfg.chunk_auto or jax.default_backend() != "cpu" or resume:
+        return cfg, trainer
+    step_s = step_seconds_estimate(trainer)
+    chunk = chunk_for(cfg, step_s)
+    if chunk == cfg.chunk_steps:
+        return cfg, trainer
+    print(
+        f"a step takes about {step_s:.2f} s here: chunks of {chunk} steps instead of "
+        f"{cfg.chunk_steps}, so progress shows and a stop comes within seconds",
+        file=sys.stderr,
+    )
+    cfg = dataclasses.replace(cfg, chunk_steps=chunk)
+    return cfg, Trainer(cfg)
+
+
 def ensure_writable(run_dir: Path) -> None:
     """Create ``run_dir`` and check that files can be written in it: before anything compiles."""
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        probe = run_dir / ".write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise ConfigError(f"cannot write the run directory {run_dir}: {e.strerror or e}") from None
+    RunDirectory(run_dir).ensure_writable()
 
 
 def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool = False) -> Path:
     """Train ``cfg`` and write the run directory; with ``resume``, continue from its latest checkpoint."""
-    ensure_writable(Path(out_dir))
-    trainer = Trainer(cfg)
-    if cfg.chunk_auto and jax.default_backend() == "cpu" and not resume:
-        step_s = step_seconds_estimate(trainer)
-        chunk = chunk_for(cfg, step_s)
-        if chunk != cfg.chunk_steps:
-            print(
-                f"a step takes about {step_s:.2f} s here: chunks of {chunk} steps instead of "
-                f"{cfg.chunk_steps}, so progress shows and a stop comes within seconds",
-                file=sys.stderr,
-            )
-            cfg = dataclasses.replace(cfg, chunk_steps=chunk)
-            trainer = Trainer(cfg)
-    device = jax.devices()[0]
-    n_devices = sharding.device_count_for(trainer.n_seeds, cfg.devices)
-    mesh = sharding.seed_mesh(n_devices)
-    check_memory(trainer, device, n_devices)
-    primary = jax.process_index() == 0  # the one process that writes logs (multi-host runs)
-    if cfg.steps % cfg.chunk_steps:
-        raise ConfigError(f"steps ({cfg.steps}) must be a multiple of chunk_steps ({cfg.chunk_steps})")
+    run_dir = RunDirectory(out_dir)
+    run_dir.ensure_writable()
+    cfg, trainer = sized_for_this_machine(cfg, resume)
+    Run(cfg, trainer, run_dir, resume).loop(progress)
+    return run_dir.path
 
-    run_dir = Path(out_dir)
-    metrics_path = run_dir / "metrics.jsonl"
-    mngr = checkpoint_lib.manager(run_dir, cfg.checkpoint.keep)
-    start_step = 0
-    if resume:
-        if mngr.latest_step() is None:
-            raise checkpoint_lib.CheckpointError(f"{run_dir} has no checkpoint to resume from")
-    elif metrics_path.exists() and metrics_path.stat().st_size:
-        raise ConfigError(
-            f"{run_dir} already holds a run (metrics.jsonl); choose another --out or --resume it"
+
+@dataclasses.dataclass(frozen=True)
+class Programs:
+    """The jitted programs of a run, each over every seed (sharded along the seed mesh)."""
+
+    chunk: Callable  # state -> (state, the chunk's reduced metrics); donates the state
+    evaluate: Callable  # (state, keys) -> AS and SR of every seed
+    score_grid: Callable  # (state, probe states, keys) -> C(s, a) of every seed on the probe grid
+
+    @classmethod
+    def of(cls, trainer: Trainer, mesh) -> Programs:
+        def run(state):
+            state, metrics = jax.vmap(trainer.chunk)(state)
+            return state, reduce_chunk(metrics)
+
+        grid_specs = (sharding.SEEDS, sharding.REPLICATED, sharding.SEEDS)
+        return cls(
+            chunk=jax.jit(sharding.per_device(run, mesh), donate_argnums=0),
+            evaluate=jax.jit(sharding.per_device(jax.vmap(trainer.evaluate), mesh)),
+            score_grid=jax.jit(
+                sharding.per_device(
+                    jax.vmap(trainer.curriculum_grid, (0, None, 0)), mesh, in_specs=grid_specs
+                )
+            ),
         )
-    labels = group_labels(trainer.groups)
-    probe, grid = trainer.env.probe_states()
-    meta = {
-        "config": to_dict(cfg),
-        "derived": vars(trainer.derived),
-        "ranges": [g.range for g in trainer.groups],
-        "methods": [g.method for g in trainer.groups],
-        "groups": labels,
-        "env": trainer.env.describe(),
-        "versions": versions(),
-        "device": str(device),
-        "devices": n_devices,
-        "command": " ".join(sys.argv),
-    }
-    (run_dir / "config.json").write_text(json.dumps(meta, indent=2))
-    grid_dir = run_dir / "curriculum_grid"
-    grid_dir.mkdir(exist_ok=True)
-    np.savez(grid_dir / "grid.npz", **grid)
 
-    n = trainer.n_seeds
-    eval_base = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), EVAL_KEY_TAG)
-    seed_index = jnp.asarray(np.tile(np.arange(cfg.seeds), len(trainer.groups)))
 
-    def run(state):
-        state, metrics = jax.vmap(trainer.chunk)(state)
-        return state, reduce_chunk(metrics)
+class Run:
+    """One training run's host loop: chunks, log steps, checkpoints, stops."""
 
-    run_chunk = jax.jit(sharding.per_device(run, mesh), donate_argnums=0)
-    evaluate = jax.jit(sharding.per_device(jax.vmap(trainer.evaluate), mesh))
-    score_grid = jax.jit(
-        sharding.per_device(
-            jax.vmap(trainer.curriculum_grid, (0, None, 0)),
-            mesh,
-            in_specs=(sharding.SEEDS, sharding.REPLICATED, sharding.SEEDS),
-        )
-    )
+    def __init__(self, cfg: Config, trainer: Trainer, run_dir: RunDirectory, resume: bool):
+        self.cfg, self.trainer, self.dir = cfg, trainer, run_dir
+        device = jax.devices()[0]
+        n_devices = sharding.device_count_for(trainer.n_seeds, cfg.devices)
+        mesh = sharding.seed_mesh(n_devices)
+        check_memory(trainer, device, n_devices)
+        self.primary = jax.process_index() == 0  # the one process that writes logs (multi-host runs)
+        if cfg.steps % cfg.chunk_steps:
+            raise ConfigError(f"steps ({cfg.steps}) must be a multiple of chunk_steps ({cfg.chunk_steps})")
+        self.mngr = checkpoint_lib.manager(run_dir.path, cfg.checkpoint.keep)
+        if resume and self.mngr.latest_step() is None:
+            raise checkpoint_lib.CheckpointError(f"{run_dir.path} has no checkpoint to resume from")
+        if not resume:
+            run_dir.refuse_existing_run()
+        self.labels = group_labels(trainer.groups)
+        self.probe, grid = trainer.env.probe_states()
+        self.meta = self._meta(device, n_devices)
+        run_dir.write_meta(self.meta, grid)
 
-    log = MetricLog(metrics_path)
-    state = trainer.init_all(mesh)
-    last_checkpoint = 0
-    if resume:
+        self.eval_base = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), EVAL_KEY_TAG)
+        self.seed_index = jnp.asarray(np.tile(np.arange(cfg.seeds), len(trainer.groups)))
+        self.programs = Programs.of(trainer, mesh)
+        self.log = MetricLog(run_dir.metrics)
+        self.state = trainer.init_all(mesh)
+        self.resume = resume
+        self.step = self.last_checkpoint = self.last_step = 0
+        self.stop = StopRequest()
+        if resume:
+            self._restore()
+        self.log.board = TensorBoard(run_dir.path, self.labels)
+        self.start = self.last_time = self.last_save_time = time.time()
+
+    def _meta(self, device, n_devices: int) -> dict:
+        trainer = self.trainer
+        return {
+            "config": to_dict(self.cfg),
+            "derived": vars(trainer.derived),
+            "ranges": [g.range for g in trainer.groups],
+            "methods": [g.method for g in trainer.groups],
+            "groups": self.labels,
+            "env": trainer.env.describe(),
+            "versions": versions(),
+            "device": str(device),
+            "devices": n_devices,
+            "command": " ".join(sys.argv),
+        }
+
+    def _restore(self) -> None:
+        """The newest intact checkpoint's state and log sums; later, corrupt ones set aside."""
         skipped = []
-        start_step, state, saved = checkpoint_lib.restore_newest_intact(
-            mngr, state, with_buffers=True, on_skip=skipped.append
+        start, self.state, saved = checkpoint_lib.restore_newest_intact(
+            self.mngr, self.state, with_buffers=True, on_skip=skipped.append
         )
         for message in skipped:
             print(f"skipped: {message}", file=sys.stderr)
-        for step in [s for s in mngr.all_steps() if s > start_step]:
-            aside = checkpoint_lib.set_aside(mngr, step)
+        for step in [s for s in self.mngr.all_steps() if s > start]:
+            aside = checkpoint_lib.set_aside(self.mngr, step)
             print(
-                f"resuming from step {start_step:,}; the corrupt step {step} is kept as {aside}",
-                file=sys.stderr,
+                f"resuming from step {start:,}; the corrupt step {step} is kept as {aside}", file=sys.stderr
             )
-        log.sums = {k: np.asarray(v, np.float32) for k, v in saved["log"]["sums"].items()}
-        log.counts = {k: np.asarray(v, np.float32) for k, v in saved["log"]["counts"].items()}
-        last_checkpoint = start_step
-        _truncate_rows(metrics_path, start_step)
+        self.log.load_state(saved["log"])
+        self.step = self.last_checkpoint = self.last_step = start
+        self.stop.last_saved = f"step {start:,}"
+        self.dir.truncate_rows(start)
         if not saved["buffers"]:
             print(
                 "resuming without buffers: they restart empty, so the run is not an exact continuation",
                 file=sys.stderr,
             )
-    board = TensorBoard(run_dir, labels)
-    bar = tqdm(
-        total=cfg.steps,
-        initial=start_step,
-        unit="step",
-        disable=not progress,
-        dynamic_ncols=True,
-        desc=f"{','.join(r.name for r in trainer.methods.rules)} {cfg.env} x{n}",
-    )
-    start = time.time()
-    last_time, last_step = start, start_step
-    postfix: dict[str, str] = {}  # the bar's: throughput of the last chunk, SR and MR of the last row
 
-    def save_checkpoint(step: int) -> None:
-        nonlocal last_checkpoint, last_save_time
-        log_state = {
-            "sums": {k: np.asarray(v).tolist() for k, v in log.sums.items()},
-            "counts": {k: np.asarray(v).tolist() for k, v in log.counts.items()},
-        }
-        stop.saving = True
+    def save_checkpoint(self) -> None:
+        self.stop.saving = True
         try:
-            checkpoint_lib.save(mngr, step, state, {**meta, "log": log_state}, cfg.checkpoint.buffers)
+            meta = {**self.meta, "log": self.log.state()}
+            checkpoint_lib.save(self.mngr, self.step, self.state, meta, self.cfg.checkpoint.buffers)
         finally:
-            stop.saving = False
-        last_checkpoint, last_save_time = step, time.time()
-        stop.last_saved = f"step {step:,}"
+            self.stop.saving = False
+        self.last_checkpoint, self.last_save_time = self.step, time.time()
+        self.stop.last_saved = f"step {self.step:,}"
 
-    def log_step(step: int, stopped: bool = False) -> None:
-        """Evaluate and write one row per seed. A stop's row (``stopped``) keeps the running
-        training means, so a resumed run's rows equal an uninterrupted run's."""
-        nonlocal last_time, last_step
-        step_key = jax.random.fold_in(eval_base, step)
-        keys = jax.vmap(lambda i: jax.random.fold_in(step_key, i))(seed_index)
-        result = sharding.to_host(evaluate(state, keys))
-        probs = np.asarray(sharding.to_host(score_grid(state, probe, keys)))
-        counters = sharding.to_host(state.counters)
-        lambdas = sharding.to_host((state.curriculum.lambda1, state.curriculum.lambda2))
-        if primary:
-            np.save(grid_dir / f"step_{step:010d}.npy", probs.astype(np.float16))
-        train_means = log.means(clear=not stopped)
+    def log_step(self, stopped: bool = False) -> dict:
+        """Evaluate and write one row per seed; returns the bar's SR and MR. A stop's row
+        (``stopped``) keeps the running training means, so a resumed run's rows equal an
+        uninterrupted run's."""
+        step, trainer, n = self.step, self.trainer, self.trainer.n_seeds
+        step_key = jax.random.fold_in(self.eval_base, step)
+        keys = jax.vmap(lambda i: jax.random.fold_in(step_key, i))(self.seed_index)
+        evaluation = sharding.to_host(self.programs.evaluate(self.state, keys))
+        probs = np.asarray(sharding.to_host(self.programs.score_grid(self.state, self.probe, keys)))
+        counters = sharding.to_host(self.state.counters)
+        lambdas = sharding.to_host((self.state.curriculum.lambda1, self.state.curriculum.lambda2))
+        if self.primary:
+            self.dir.save_grid_probs(step, probs)
+        means = self.log.means(clear=not stopped)
         now = time.time()
-        sps = (step - last_step) * n / max(now - last_time, 1e-9)
-        last_time, last_step = now, step
-        env_steps = np.maximum(counters.env_steps, 1)
-        rows = []
-        for i in range(n):
-            row = {
+        sps = (step - self.last_step) * n / max(now - self.last_time, 1e-9)
+        self.last_time, self.last_step = now, step
+        groups = trainer.seed_groups()
+        fixed = [
+            {
                 "step": step,
-                "seed": int(seed_index[i]),
-                "group": i // cfg.seeds,
-                "range": trainer.groups[i // cfg.seeds].range,
-                "method": trainer.groups[i // cfg.seeds].method,
-                "time": now - start,
+                "seed": int(self.seed_index[i]),
+                "group": i // self.cfg.seeds,
+                "range": groups[i].range,
+                "method": groups[i].method,
+                "time": now - self.start,
                 "seed_steps_per_second": sps,
-                "curriculum/lambda1": _clean(lambdas[0][i]),
-                "curriculum/lambda2": _clean(lambdas[1][i]),
-                "curriculum/manual_resets": int(counters.manual_resets[i]),
-                "curriculum/trials": int(counters.trials[i]),
-                "curriculum/successes": int(counters.successes[i]),
-                "curriculum/nonfinite_resets": int(counters.nonfinite_resets[i]),
-                "curriculum/total_reset_steps": int(counters.reset_steps[i]),
-                "curriculum/reset_step_fraction": float(counters.reset_steps[i] / env_steps[i]),
-                "train/continuing_reward": float(counters.task_reward[i] / env_steps[i]),
+                **({"stopped": True} if stopped else {}),
             }
-            if stopped:
-                row["stopped"] = True
-            row.update({k: _clean(v[i]) for k, v in result.items()})
-            row.update({k: _clean(v[i]) for k, v in train_means.items()})
-            rows.append(row)
-        if primary:
-            log.write(rows)
-            board.write(rows, step)
-        postfix.update(
-            SR=f"{np.mean(result['eval/success_rate']):.2f}", MR=f"{np.mean(counters.manual_resets):.0f}"
-        )
-        bar.set_postfix(postfix)
+            for i in range(n)
+        ]
+        if self.primary:
+            self.log.write(seed_rows(fixed, counters, lambdas, evaluation, means), step)
+        return {
+            "SR": f"{np.mean(evaluation['eval/success_rate']):.2f}",
+            "MR": f"{np.mean(counters.manual_resets):.0f}",
+        }
 
-    step = start_step
-    last_save_time = time.time()
-    stop = StopRequest()
-    if resume:
-        stop.last_saved = f"step {start_step:,}"
-    save_every_s = 60.0 * cfg.checkpoint.every_minutes
-    try:
-        with stop:
-            if not resume:
-                log_step(0)
-            while step < cfg.steps and not stop.requested:
-                chunk_start = time.time()
-                state, reduced = run_chunk(state)
-                wait_for(reduced)
-                stop.chunk_seconds = time.time() - chunk_start
-                postfix["sps"] = f"{cfg.chunk_steps * n / stop.chunk_seconds:,.0f}"  # of this chunk
-                bar.set_postfix(postfix)
-                log.add(reduced)
-                step += cfg.chunk_steps
-                bar.update(cfg.chunk_steps)
-                logged = step % cfg.eval_every == 0 or step == cfg.steps
-                if logged:
-                    log_step(step)
-                due = logged and (step - last_checkpoint >= cfg.checkpoint.every or step == cfg.steps)
-                # Bounded in wall time too: a kill loses minutes, whatever a step costs here.
-                late = save_every_s > 0 and time.time() - last_save_time >= save_every_s
-                if (due or late) and step > last_checkpoint and not stop.requested:
-                    save_checkpoint(step)
-            if stop.requested:
-                if step > last_checkpoint:
-                    save_checkpoint(step)
-                bar.close()
-                print(
-                    f"stopped at step {step:,}: checkpoint saved; continue with --resume {run_dir}",
-                    file=sys.stderr,
-                )
-                if step > last_step:
-                    # Saved first, so a second Ctrl-C here loses only this row.
-                    print("evaluating the stopped step (Ctrl-C again to skip)", file=sys.stderr)
-                    log_step(step, stopped=True)
-                print(f"metrics in {metrics_path}", file=sys.stderr)
-                raise KeyboardInterrupt
-    finally:
-        board.close()
-    bar.close()
-    return run_dir
+    def _due(self, logged: bool) -> bool:
+        """A checkpoint now: at a log step far enough from the last, at the end, or (bounded in wall
+        time too: a kill loses minutes, whatever a step costs here) every_minutes after the last."""
+        cfg = self.cfg
+        far = self.step - self.last_checkpoint >= cfg.checkpoint.every or self.step == cfg.steps
+        late = cfg.checkpoint.every_minutes > 0 and (
+            time.time() - self.last_save_time >= 60.0 * cfg.checkpoint.every_minutes
+        )
+        return ((logged and far) or late) and self.step > self.last_checkpoint and not self.stop.requested
+
+    def loop(self, progress: bool) -> None:
+        """Chunks until ``cfg.steps`` or a stop; a stop saves, logs its step and raises
+        KeyboardInterrupt."""
+        cfg, n = self.cfg, self.trainer.n_seeds
+        names = ",".join(r.name for r in self.trainer.methods.rules)
+        bar = tqdm(
+            total=cfg.steps,
+            initial=self.step,
+            unit="step",
+            disable=not progress,
+            dynamic_ncols=True,
+            desc=f"{names} {cfg.env} x{n}",
+        )
+        postfix: dict[str, str] = {}  # the bar's: throughput of the last chunk, SR and MR of the last row
+        try:
+            with self.stop:
+                if not self.resume:
+                    postfix.update(self.log_step())
+                    bar.set_postfix(postfix)
+                while self.step < cfg.steps and not self.stop.requested:
+                    chunk_start = time.time()
+                    self.state, reduced = self.programs.chunk(self.state)
+                    wait_for(reduced)
+                    self.stop.chunk_seconds = time.time() - chunk_start
+                    postfix["sps"] = f"{cfg.chunk_steps * n / self.stop.chunk_seconds:,.0f}"  # of this chunk
+                    bar.set_postfix(postfix)
+                    self.log.add(reduced)
+                    self.step += cfg.chunk_steps
+                    bar.update(cfg.chunk_steps)
+                    logged = self.step % cfg.eval_every == 0 or self.step == cfg.steps
+                    if logged:
+                        postfix.update(self.log_step())
+                        bar.set_postfix(postfix)
+                    if self._due(logged):
+                        self.save_checkpoint()
+                if self.stop.requested:
+                    bar.close()
+                    self._stopped()
+        finally:
+            self.log.close()
+            bar.close()
+
+    def _stopped(self) -> None:
+        if self.step > self.last_checkpoint:
+            self.save_checkpoint()
+        print(
+            f"stopped at step {self.step:,}: checkpoint saved; continue with --resume {self.dir.path}",
+            file=sys.stderr,
+        )
+        if self.step > self.last_step:
+            # Saved first, so a second Ctrl-C here loses only this row.
+            print("evaluating the stopped step (Ctrl-C again to skip)", file=sys.stderr)
+            self.log_step(stopped=True)
+        print(f"metrics in {self.dir.metrics}", file=sys.stderr)
+        raise KeyboardInterrupt

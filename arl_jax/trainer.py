@@ -1,9 +1,9 @@
 """TrainState, its init, the one training step, the scanned chunk and evaluation.
 
 Everything a seed owns lives in one :class:`TrainState`. :meth:`Trainer.step`
-is one env step of Algorithm 1 for one seed (phase logic, env step, buffer
-writes, relabeling and every update) as a pure function; :meth:`Trainer.chunk`
-scans it and is vmapped over seeds and jitted once.
+is one env step of Algorithm 1 for one seed as a pure function, composed of
+the named steps below in the algorithm's order; :meth:`Trainer.chunk` scans it
+and is vmapped over seeds and jitted once.
 """
 
 from __future__ import annotations
@@ -15,25 +15,15 @@ from flax import struct
 import envs
 from arl_jax import buffer as buffer_lib
 from arl_jax.config import Config, derived
-from arl_jax.curriculum import Group, Methods, Signals, program_groups
+from arl_jax.curriculum import FORWARD, RESET, Curriculum, Group, Limits, Methods, Signals, program_groups
 from arl_jax.discriminator import Discriminator, DiscriminatorState
-from arl_jax.evaluate import evaluate_policy
 from arl_jax.rnd import RND, RNDState
+from arl_jax.rollout import evaluate_policy
 from arl_jax.sac import SAC, SACState, Transition
 from arl_jax.sharding import seed_sharding
+from arl_jax.trees import select_tree
 
-RESET, FORWARD = 0, 1
-
-
-@struct.dataclass
-class Curriculum:
-    phase: jax.Array  # () int32, RESET or FORWARD
-    phase_steps: jax.Array  # () int32, steps taken in the current phase
-    trial: jax.Array  # () int32, id of the current (or next) trial
-    trial_start: jax.Array  # () int32, forward-buffer slot of the current trial's first step
-    lambda1: jax.Array  # () float32, per seed so one program can sweep ranges; NaN: no check
-    lambda2: jax.Array  # () float32
-    method: jax.Array  # () int32, the seed's index into Trainer.methods (one program, several methods)
+__all__ = ["FORWARD", "RESET", "Counters", "TrainState", "Trainer"]
 
 
 @struct.dataclass
@@ -63,13 +53,83 @@ class TrainState:
     key: jax.Array  # raw uint32[2] key data
 
 
+@struct.dataclass
+class StepKeys:
+    """One step's random keys, split once from the seed's key."""
+
+    carry: jax.Array  # the seed's key for the next step
+    forward_act: jax.Array
+    reset_act: jax.Array
+    random_act: jax.Array
+    forward_batch: jax.Array
+    reset_batch: jax.Array
+    forward_update: jax.Array
+    reset_update: jax.Array
+    manual_reset: jax.Array
+
+    @classmethod
+    def split(cls, key: jax.Array) -> StepKeys:
+        return cls(*jax.random.split(key, 9))
+
+
+@struct.dataclass
+class Actions:
+    """Both policies' actions at the current state (uniform random ones during the warm-up)."""
+
+    forward: jax.Array
+    reset: jax.Array
+    warm: jax.Array  # () bool, still warming up: random actions, no updates
+
+
+@struct.dataclass
+class Phase:
+    """Who acts this step: the method's rule, asked before acting."""
+
+    in_reset: jax.Array  # () bool, the step began in a reset phase
+    trial_begins: jax.Array  # () bool, the reset phase hands over now
+    abort: jax.Array  # () bool, the running trial stops before acting (LNT)
+    forward_now: jax.Array  # () bool, the forward policy acts
+    action: jax.Array  # the action taken
+    disc_prob: jax.Array  # () C(s, a) at the current state
+    forward_steps_before: jax.Array  # () int32, trial steps taken before this one
+    reset_steps_before: jax.Array  # () int32, reset steps taken before this one
+    limits: Limits
+
+
+@struct.dataclass
+class Moved:
+    """The env step and what it reached."""
+
+    env: envs.EnvState  # the next state, before any manual reset
+    obs: jax.Array  # the next observation (the current one where the physics blew up)
+    finite: jax.Array  # () bool
+    success: jax.Array  # () bool, s' in G: the step's task reward
+    back_home: jax.Array  # () bool, s' is in the task's initial region
+
+
+@struct.dataclass
+class Written:
+    """The buffers after this step's transition, and the reset reward it was stored with."""
+
+    forward_buffer: buffer_lib.Buffer
+    reset_buffer: buffer_lib.Buffer
+    rnd: RNDState  # with this step's novelty recorded in its running statistics
+    reset_reward: jax.Array
+    rnd_bonus: jax.Array  # the unscaled novelty
+    trial_start: jax.Array
+    wrote_forward: jax.Array
+    wrote_reset: jax.Array
+
+
+@struct.dataclass
+class TrialEnd:
+    length: jax.Array  # () int32, the trial's steps so far, this one included
+    ends: jax.Array  # () bool, the trial ends with this step
+    outcome: jax.Array  # () bool, c_T: its last state is in the goal
+
+
 def _nan_if_none(value):
     return float("nan") if value is None else value
-
-
-def _select(pred: jax.Array, new, old):
-    """``new`` where ``pred`` else ``old``, leaf by leaf (a scalar predicate)."""
-    return jax.tree.map(lambda a, b: jnp.where(pred, a, b), new, old)
 
 
 def _masked(metrics: dict, prefix: str, keep: jax.Array) -> dict:
@@ -78,7 +138,7 @@ def _masked(metrics: dict, prefix: str, keep: jax.Array) -> dict:
 
 
 class Trainer:
-    """The static parts of a run (env, learners, rule, sizes); pure methods over TrainState."""
+    """The static parts of a run (env, learners, methods, sizes); pure methods over TrainState."""
 
     def __init__(self, cfg: Config, env: envs.Env | None = None):
         self.cfg = cfg
@@ -122,7 +182,7 @@ class Trainer:
 
     def seed_keys(self) -> jax.Array:
         """``[n_seeds, 2]``: seed i's key depends on the base seed and i only (not on the seed
-        count), and seed i of every range gets the same key, so ranges are compared paired."""
+        count), and seed i of every group gets the same key, so groups are compared paired."""
         base = jax.random.PRNGKey(self.cfg.seed)
         index = jnp.tile(jnp.arange(self.cfg.seeds), len(self.groups))
         return jax.vmap(lambda i: jax.random.fold_in(base, i))(index)
@@ -172,140 +232,193 @@ class Trainer:
                 lambda2=jnp.float32(_nan_if_none(cfg.curriculum.lambda2) if lambda2 is None else lambda2),
                 method=jnp.int32(method),
             ),
-            counters=Counters(zero, zero, zero, zero, zero, zero, jnp.zeros((), jnp.float32)),
+            counters=Counters(
+                env_steps=zero,
+                trials=zero,
+                successes=zero,
+                manual_resets=zero,
+                nonfinite_resets=zero,
+                reset_steps=zero,
+                task_reward=jnp.zeros((), jnp.float32),
+            ),
             key=k_run,
         )
 
     def step(self, state: TrainState) -> tuple[TrainState, dict]:
         """One env step of the method's curriculum (Algorithm 1 for ``ours``) for one seed."""
-        cfg, env, der, methods = self.cfg, self.env, self.derived, self.methods
-        cur, cnt = state.curriculum, state.counters
-        method = cur.method
-        (
-            key,
-            k_forward_act,
-            k_reset_act,
-            k_random_act,
-            k_forward_batch,
-            k_reset_batch,
-            k_forward_update,
-            k_reset_update,
-            k_manual_reset,
-        ) = jax.random.split(state.key, 9)
+        keys = StepKeys.split(state.key)
+        actions = self.choose_actions(state, keys)
+        phase = self.decide_phase(state, actions)
+        moved = self.step_env(state, phase)
+        written = self.write_buffers(state, actions, phase, moved)
+        trial, written = self.end_trial(state, phase, moved, written)
+        env_state, curriculum, counters = self.apply_resets(state, keys, phase, moved, written, trial)
+        learned, learner_metrics = self.update_learners(state, keys, actions, phase, written)
+        new_state = learned.replace(env=env_state, curriculum=curriculum, counters=counters, key=keys.carry)
+        return new_state, {**learner_metrics, **self.step_metrics(phase, moved, written, trial)}
+
+    def choose_actions(self, state: TrainState, keys: StepKeys) -> Actions:
+        """Both policies' actions at s (Algorithm 1's a ~ pi_r and a ~ pi_f); uniform during the warm-up."""
         obs = state.env.obs
+        warm = state.counters.env_steps < self.cfg.warmup_steps
+        random_action = jax.random.uniform(keys.random_act, (self.env.action_size,), minval=-1.0, maxval=1.0)
+        policy_forward = self.forward_sac.sample_action(state.forward.actor_params, obs, keys.forward_act)
+        policy_reset = self.reset_sac.sample_action(state.reset.actor_params, obs, keys.reset_act)
+        return Actions(
+            forward=jnp.where(warm, random_action, policy_forward),
+            reset=jnp.where(warm, random_action, policy_reset),
+            warm=warm,
+        )
 
-        # Actions of both policies; uniform random ones during the warm-up.
-        warm = cnt.env_steps < cfg.warmup_steps
-        random_action = jax.random.uniform(k_random_act, (env.action_size,), minval=-1.0, maxval=1.0)
-        policy_forward = self.forward_sac.sample_action(state.forward.actor_params, obs, k_forward_act)
-        policy_reset = self.reset_sac.sample_action(state.reset.actor_params, obs, k_reset_act)
-        forward_action = jnp.where(warm, random_action, policy_forward)
-        reset_action = jnp.where(warm, random_action, policy_reset)
-
-        # Phase logic: the reset phase may hand over, and a forward phase abort, before acting.
-        score_action = forward_action if cfg.curriculum.score_with_forward_action else reset_action
+    def decide_phase(self, state: TrainState, actions: Actions) -> Phase:
+        """The rule's answer before acting: a reset phase may hand over (for ours, lambda1 <= C(s, a)
+        <= lambda2 or T_reset steps), a running trial may abort (LNT)."""
+        cfg, cur, methods = self.cfg, state.curriculum, self.methods
+        obs = state.env.obs
+        score_action = actions.forward if cfg.curriculum.score_with_forward_action else actions.reset
         disc_prob = self.disc.prob(state.disc, obs, score_action)
         in_reset = cur.phase == RESET
-        max_reset_steps, q_min = methods.limits(method, cfg, der.reset_steps)
+        limits = methods.limits(cur, cfg, self.derived.reset_steps)
         signals = Signals(
             disc_prob=disc_prob,
-            lambda1=cur.lambda1,
-            lambda2=cur.lambda2,
             reset_steps=cur.phase_steps,
-            in_initial_region=env.in_initial_region(state.env),
+            in_initial_region=self.env.in_initial_region(state.env),
             reset_q=(
-                self.reset_sac.q_value(state.reset.critic_params, obs, forward_action)
+                self.reset_sac.q_value(state.reset.critic_params, obs, actions.forward)
                 if methods.uses_reset_q
                 else jnp.float32(0.0)
             ),
-            q_min=q_min,
-            max_reset_steps=max_reset_steps,
         )
-        trial_begins = in_reset & methods.pick(method, lambda r: r.hand_over(signals))
-        abort = ~in_reset & ~warm & methods.pick(method, lambda r: r.abort_forward(signals))
+        trial_begins = in_reset & methods.pick(cur.method, lambda r: r.hand_over(signals, limits))
+        abort = (
+            ~in_reset & ~actions.warm & methods.pick(cur.method, lambda r: r.abort_forward(signals, limits))
+        )
         forward_now = (~in_reset & ~abort) | trial_begins
-        forward_steps_before = jnp.where(in_reset, 0, cur.phase_steps)
-        reset_steps_before = jnp.where(in_reset, cur.phase_steps, 0)
-        action = jnp.where(forward_now, forward_action, reset_action)
+        return Phase(
+            in_reset=in_reset,
+            trial_begins=trial_begins,
+            abort=abort,
+            forward_now=forward_now,
+            action=jnp.where(forward_now, actions.forward, actions.reset),
+            disc_prob=disc_prob,
+            forward_steps_before=jnp.where(in_reset, 0, cur.phase_steps),
+            reset_steps_before=jnp.where(in_reset, cur.phase_steps, 0),
+            limits=limits,
+        )
 
-        next_env = env.step(state.env, action)
-        finite = env.is_finite(next_env)
-        success = env.success(next_env) & finite  # s' in G: the task reward of this step
-        next_obs = jnp.where(finite, next_env.obs, obs)
-        wrote_forward = forward_now & finite
-        wrote_reset = ~forward_now & finite
+    def step_env(self, state: TrainState, phase: Phase) -> Moved:
+        next_env = self.env.step(state.env, phase.action)
+        finite = self.env.is_finite(next_env)
+        return Moved(
+            env=next_env,
+            obs=jnp.where(finite, next_env.obs, state.env.obs),
+            finite=finite,
+            success=self.env.success(next_env) & finite,
+            back_home=self.env.in_initial_region(next_env),
+        )
 
-        # Buffers: each phase writes its own; nothing non-finite is stored.
-        rnd_state = state.rnd
-        novelty, rnd_state, raw_bonus = self.rnd.reward(rnd_state, next_obs, wrote_reset)
-        back_home = env.in_initial_region(next_env)
-        intrinsic = methods.pick(method, lambda r: r.reset_reward(novelty, back_home))
-        trial_start = jnp.where(trial_begins, state.forward_buffer.ptr, cur.trial_start)
-        task_reward = success.astype(jnp.float32)
+    def write_buffers(self, state: TrainState, actions: Actions, phase: Phase, moved: Moved) -> Written:
+        """Each phase writes its own buffer (nothing non-finite is stored): the forward one with the
+        task reward 1(s' in G), the reset one with the method's reset reward (RND for ours)."""
+        cur, obs = state.curriculum, state.env.obs
+        wrote_forward = phase.forward_now & moved.finite
+        wrote_reset = ~phase.forward_now & moved.finite
+        novelty, rnd_state, raw_bonus = self.rnd.reward(state.rnd, moved.obs, wrote_reset)
+        reset_reward = self.methods.pick(cur.method, lambda r: r.reset_reward(novelty, moved.back_home))
+        task_reward = moved.success.astype(jnp.float32)
         # Algorithm 1's trials have no terminal: reaching the goal is not the end of the task.
         terminal = jnp.float32(0.0) if self.fixed_length_trials else task_reward
         forward_buffer = buffer_lib.add(
             state.forward_buffer,
-            Transition(obs, forward_action, task_reward, next_obs, terminal),
+            Transition(obs, actions.forward, task_reward, moved.obs, terminal),
             cur.trial,
             wrote_forward,
         )
         reset_buffer = buffer_lib.add(
             state.reset_buffer,
-            Transition(obs, reset_action, intrinsic, next_obs, jnp.float32(0.0)),
+            Transition(obs, actions.reset, reset_reward, moved.obs, jnp.float32(0.0)),
             cur.trial,
             wrote_reset,
         )
-
-        # Trial end: after T_forward steps (Algorithm 1), or on an abort or blown-up physics. Its
-        # outcome c_T is whether its last state is in the goal; every transition of the trial is
-        # relabeled with it (the discriminator's self-supervised labels).
-        trial_length = forward_steps_before + wrote_forward.astype(jnp.int32)
-        time_up = trial_length >= der.forward_steps
-        ends_here = time_up if self.fixed_length_trials else time_up | success
-        trial_ends = (forward_now & (ends_here | ~finite)) | abort
-        outcome = forward_now & success
-        forward_buffer = buffer_lib.relabel(
-            forward_buffer, trial_start, trial_length, outcome, trial_ends, der.forward_steps
+        return Written(
+            forward_buffer=forward_buffer,
+            reset_buffer=reset_buffer,
+            rnd=rnd_state,
+            reset_reward=reset_reward,
+            rnd_bonus=raw_bonus,
+            trial_start=jnp.where(phase.trial_begins, state.forward_buffer.ptr, cur.trial_start),
+            wrote_forward=wrote_forward,
+            wrote_reset=wrote_reset,
         )
 
-        # Manual resets (counted in MR); a non-finite state is reset too, but counted apart.
-        reset_steps_after = reset_steps_before + (~forward_now).astype(jnp.int32)
-        after_trial = methods.pick(method, lambda r: r.manual_reset_after_trial(outcome))
-        after_reset_step = methods.pick(
-            method, lambda r: r.manual_reset_after_reset_step(reset_steps_after, back_home, max_reset_steps)
+    def end_trial(
+        self, state: TrainState, phase: Phase, moved: Moved, written: Written
+    ) -> tuple[TrialEnd, Written]:
+        """A trial ends after T_forward steps (Algorithm 1), or on an abort or blown-up physics. Its
+        outcome c_T is whether its last state is in the goal; every transition of the trial is
+        relabeled with it (the discriminator's self-supervised labels)."""
+        steps = self.derived.forward_steps
+        length = phase.forward_steps_before + written.wrote_forward.astype(jnp.int32)
+        time_up = length >= steps
+        ends_here = time_up if self.fixed_length_trials else time_up | moved.success
+        ends = (phase.forward_now & (ends_here | ~moved.finite)) | phase.abort
+        outcome = phase.forward_now & moved.success
+        relabeled = buffer_lib.relabel(
+            written.forward_buffer, written.trial_start, length, outcome, ends, steps
         )
-        manual = (trial_ends & finite & after_trial) | (wrote_reset & after_reset_step)
-        must_reset = manual | ~finite
-        fresh = methods.pick(method, lambda r: r.manual_reset_state(env, k_manual_reset))
-        env_state = _select(must_reset, fresh, next_env)
+        return TrialEnd(length=length, ends=ends, outcome=outcome), written.replace(forward_buffer=relabeled)
 
-        continue_forward = forward_now & ~trial_ends
+    def apply_resets(
+        self, state: TrainState, keys: StepKeys, phase: Phase, moved: Moved, written: Written, trial: TrialEnd
+    ) -> tuple[envs.EnvState, Curriculum, Counters]:
+        """Manual resets where the method's rule calls for one (counted in MR; a non-finite state is
+        reset too, counted apart), the next phase and the counters."""
+        cur, cnt, method = state.curriculum, state.counters, state.curriculum.method
+        forward_now = phase.forward_now
+        reset_steps_after = phase.reset_steps_before + (~forward_now).astype(jnp.int32)
+        after_trial = self.methods.pick(method, lambda r: r.manual_reset_after_trial(trial.outcome))
+        after_reset_step = self.methods.pick(
+            method,
+            lambda r: r.manual_reset_after_reset_step(reset_steps_after, moved.back_home, phase.limits),
+        )
+        manual = (trial.ends & moved.finite & after_trial) | (written.wrote_reset & after_reset_step)
+        fresh = self.methods.pick(method, lambda r: r.manual_reset_state(self.env, keys.manual_reset))
+        env_state = select_tree(manual | ~moved.finite, fresh, moved.env)
+
+        continue_forward = forward_now & ~trial.ends
         curriculum = cur.replace(
             phase=jnp.where(continue_forward, FORWARD, RESET).astype(jnp.int32),
             phase_steps=jnp.where(
-                continue_forward, trial_length, jnp.where(forward_now | ~finite, 0, reset_steps_after)
+                continue_forward, trial.length, jnp.where(forward_now | ~moved.finite, 0, reset_steps_after)
             ).astype(jnp.int32),
-            trial=cur.trial + trial_ends.astype(jnp.int32),
-            trial_start=trial_start,
+            trial=cur.trial + trial.ends.astype(jnp.int32),
+            trial_start=written.trial_start,
         )
         counters = Counters(
             env_steps=cnt.env_steps + 1,
-            trials=cnt.trials + trial_ends.astype(jnp.int32),
-            successes=cnt.successes + (trial_ends & outcome).astype(jnp.int32),
+            trials=cnt.trials + trial.ends.astype(jnp.int32),
+            successes=cnt.successes + (trial.ends & trial.outcome).astype(jnp.int32),
             manual_resets=cnt.manual_resets + manual.astype(jnp.int32),
-            nonfinite_resets=cnt.nonfinite_resets + (~finite).astype(jnp.int32),
+            nonfinite_resets=cnt.nonfinite_resets + (~moved.finite).astype(jnp.int32),
             reset_steps=cnt.reset_steps + (~forward_now).astype(jnp.int32),
-            task_reward=cnt.task_reward + task_reward,
+            task_reward=cnt.task_reward + moved.success.astype(jnp.float32),
         )
+        return env_state, curriculum, counters
 
-        # Updates: one gradient step for the role that acted (Algorithm 1, lines 14-15 and 21-24).
-        learning = ~warm
+    def update_learners(
+        self, state: TrainState, keys: StepKeys, actions: Actions, phase: Phase, written: Written
+    ) -> tuple[TrainState, dict]:
+        """One gradient step for the role that acted (Algorithm 1, lines 14-15 and 21-24): the
+        forward SAC and the discriminator after a forward step, the reset SAC and RND after a
+        reset step; nothing during the warm-up."""
+        cfg, forward_now = self.cfg, phase.forward_now
+        forward_buffer, reset_buffer = written.forward_buffer, written.reset_buffer
+        learning = ~actions.warm
         update_forward = learning & forward_now & (forward_buffer.size >= cfg.batch_size)
         update_reset = learning & ~forward_now & (reset_buffer.size >= cfg.batch_size)
 
-        forward_batch, labels = buffer_lib.sample(forward_buffer, k_forward_batch, cfg.batch_size)
-        reset_batch, _ = buffer_lib.sample(reset_buffer, k_reset_batch, cfg.batch_size)
+        forward_batch, labels = buffer_lib.sample(forward_buffer, keys.forward_batch, cfg.batch_size)
+        reset_batch, _ = buffer_lib.sample(reset_buffer, keys.reset_batch, cfg.batch_size)
         new_disc, disc_metrics = self.disc.update(
             state.disc,
             forward_batch.obs,
@@ -313,70 +426,75 @@ class Trainer:
             jnp.maximum(labels, 0.0),
             (labels != buffer_lib.UNLABELLED).astype(jnp.float32),
         )
-        reset_hyper = self.reset_sac.hyper()
-        if self.mixed_reset_critics:
-            plain = methods.pick(method, lambda r: jnp.float32(r.plain_reset_critic))
-            reset_hyper = reset_hyper.replace(entropy_backup=1.0 - plain)
-        if self.stack_roles:
-            # One SAC update, of the role that acted (picked per seed), instead of both.
-            role = _select(forward_now, state.forward, state.reset)
-            new_role, role_metrics = self.forward_sac.update(
-                role,
-                _select(forward_now, forward_batch, reset_batch),
-                jnp.where(forward_now, k_forward_update, k_reset_update),
-                _select(forward_now, self.forward_sac.hyper(), reset_hyper),
-            )
-            new_forward, forward_metrics = new_role, role_metrics
-            new_reset, reset_metrics = new_role, role_metrics
-        else:
-            new_forward, forward_metrics = self.forward_sac.update(
-                state.forward, forward_batch, k_forward_update
-            )
-            new_reset, reset_metrics = self.reset_sac.update(
-                state.reset, reset_batch, k_reset_update, reset_hyper
-            )
-        new_rnd, rnd_metrics = self.rnd.update(rnd_state, reset_batch.next_obs)
-
-        new_state = TrainState(
-            forward=_select(update_forward, new_forward, state.forward),
-            reset=_select(update_reset, new_reset, state.reset),
-            rnd=_select(update_reset, new_rnd, rnd_state),
-            disc=_select(update_forward, new_disc, state.disc),
+        (new_forward, forward_metrics), (new_reset, reset_metrics) = self._update_policies(
+            state, keys, forward_now, forward_batch, reset_batch
+        )
+        new_rnd, rnd_metrics = self.rnd.update(written.rnd, reset_batch.next_obs)
+        learned = state.replace(
+            forward=select_tree(update_forward, new_forward, state.forward),
+            reset=select_tree(update_reset, new_reset, state.reset),
+            rnd=select_tree(update_reset, new_rnd, written.rnd),
+            disc=select_tree(update_forward, new_disc, state.disc),
             forward_buffer=forward_buffer,
             reset_buffer=reset_buffer,
-            env=env_state,
-            curriculum=curriculum,
-            counters=counters,
-            key=key,
         )
-        nan = jnp.float32(jnp.nan)
         metrics = {
             **_masked(forward_metrics, "forward", update_forward),
             **_masked(reset_metrics, "reset", update_reset),
             **_masked(rnd_metrics, "rnd", update_reset),
             **_masked(disc_metrics, "disc", update_forward),
-            "reset/rnd_bonus": jnp.where(~forward_now, raw_bonus, nan),
-            "reset/reward": jnp.where(~forward_now, intrinsic, nan),
+        }
+        return learned, metrics
+
+    def _update_policies(self, state, keys: StepKeys, forward_now, forward_batch, reset_batch):
+        """Both SAC updates' results: with stacked roles, one update of the role that acted (picked
+        per seed) serves both, for half the work."""
+        reset_hyper = self.reset_sac.hyper()
+        if self.mixed_reset_critics:
+            plain = self.methods.pick(state.curriculum.method, lambda r: jnp.float32(r.plain_reset_critic))
+            reset_hyper = reset_hyper.replace(entropy_backup=1.0 - plain)
+        if self.stack_roles:
+            role = select_tree(forward_now, state.forward, state.reset)
+            result = self.forward_sac.update(
+                role,
+                select_tree(forward_now, forward_batch, reset_batch),
+                jnp.where(forward_now, keys.forward_update, keys.reset_update),
+                select_tree(forward_now, self.forward_sac.hyper(), reset_hyper),
+            )
+            return result, result
+        forward = self.forward_sac.update(state.forward, forward_batch, keys.forward_update)
+        reset = self.reset_sac.update(state.reset, reset_batch, keys.reset_update, reset_hyper)
+        return forward, reset
+
+    def step_metrics(self, phase: Phase, moved: Moved, written: Written, trial: TrialEnd) -> dict:
+        """The step's curriculum, reward and env metrics (NaN where they do not apply)."""
+        nan = jnp.float32(jnp.nan)
+        forward_now, in_reset = phase.forward_now, phase.in_reset
+        return {
+            "reset/rnd_bonus": jnp.where(~forward_now, written.rnd_bonus, nan),
+            "reset/reward": jnp.where(~forward_now, written.reset_reward, nan),
             "curriculum/forward_fraction": forward_now.astype(jnp.float32),
             "curriculum/reset_fraction": (~forward_now).astype(jnp.float32),
-            "curriculum/disc_prob": jnp.where(in_reset, disc_prob, nan),
-            "curriculum/trial_success": jnp.where(trial_ends, outcome.astype(jnp.float32), nan),
-            "curriculum/trial_aborted": jnp.where(trial_ends, abort.astype(jnp.float32), nan),
-            "curriculum/trial_length": jnp.where(trial_ends, trial_length.astype(jnp.float32), nan),
-            "curriculum/reset_length": jnp.where(trial_begins, reset_steps_before.astype(jnp.float32), nan),
-            "curriculum/abort": jnp.where(in_reset, nan, abort.astype(jnp.float32)),
-            "train/reward": task_reward,
-            **{f"env/{k}": v.astype(jnp.float32) for k, v in env.diagnostics(next_env).items()},
+            "curriculum/disc_prob": jnp.where(in_reset, phase.disc_prob, nan),
+            "curriculum/trial_success": jnp.where(trial.ends, trial.outcome.astype(jnp.float32), nan),
+            "curriculum/trial_aborted": jnp.where(trial.ends, phase.abort.astype(jnp.float32), nan),
+            "curriculum/trial_length": jnp.where(trial.ends, trial.length.astype(jnp.float32), nan),
+            "curriculum/reset_length": jnp.where(
+                phase.trial_begins, phase.reset_steps_before.astype(jnp.float32), nan
+            ),
+            "curriculum/abort": jnp.where(in_reset, nan, phase.abort.astype(jnp.float32)),
+            "train/reward": moved.success.astype(jnp.float32),
+            **{f"env/{k}": v.astype(jnp.float32) for k, v in self.env.diagnostics(moved.env).items()},
         }
-        return new_state, metrics
 
     def chunk(self, state: TrainState) -> tuple[TrainState, dict]:
         """``cfg.chunk_steps`` steps of one seed; metrics stacked ``[chunk_steps]``."""
         return jax.lax.scan(lambda s, _: self.step(s), state, None, length=self.cfg.chunk_steps)
 
-    def evaluate(self, state: TrainState, key: jax.Array) -> dict:
-        """AS and SR of one seed's deterministic forward policy from uniform valid states (the
-        paper's metrics) and from the task's initial distribution (EARL's deployed evaluation)."""
+    def evaluate(self, state: TrainState, key: jax.Array, episodes: int | None = None) -> dict:
+        """AS and SR of one seed's deterministic forward policy over ``episodes`` (default
+        ``cfg.eval_episodes``) from uniform valid states (the paper's metrics, ``eval/``) and from the
+        task's initial distribution (EARL's deployed evaluation, ``eval_deployed/``)."""
         params = state.forward.actor_params
         key_valid, key_initial = jax.random.split(key)
         out = {}
@@ -385,7 +503,7 @@ class Trainer:
                 self.env,
                 lambda obs: self.forward_sac.deterministic_action(params, obs),
                 k,
-                self.cfg.eval_episodes,
+                episodes or self.cfg.eval_episodes,
                 self.env.max_episode_steps,
                 initial=initial,
             )

@@ -20,13 +20,13 @@ import sys
 
 import jax
 import jax.numpy as jnp
-from throughput import compile_and_time, median
 
 from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
-from arl_jax.runner import versions
+from arl_jax.host import compile_and_time, median, versions
 from arl_jax.sac import Transition
-from arl_jax.trainer import Trainer, _select
+from arl_jax.trainer import Trainer
+from arl_jax.trees import select_tree
 
 
 def _time(fn, carry, chunk: int, repeats: int) -> dict:
@@ -88,17 +88,23 @@ def parts(trainer: Trainer, state) -> tuple[dict, dict]:
     def select(c):
         forward, reset, key = c
         pick, key = jax.random.split(key)
-        chosen = _select(jax.random.bernoulli(pick), forward, reset)
+        chosen = select_tree(jax.random.bernoulli(pick), forward, reset)
         # Written back as the trainer does (the acting one replaced, the other kept), under
         # predicates of their own so that XLA cannot fold the round trip away.
-        return _select(pick[0] > pick[1], chosen, forward), _select(pick[0] <= pick[1], chosen, reset), key
+        return (
+            select_tree(pick[0] > pick[1], chosen, forward),
+            select_tree(pick[0] <= pick[1], chosen, reset),
+            key,
+        )
 
     def select_and_update(c):
         forward, reset, key = c
         pick, k_batch, k_update, key = jax.random.split(key, 4)
         is_forward = jax.random.bernoulli(pick)
-        new, _ = trainer.forward_sac.update(_select(is_forward, forward, reset), batch_of(k_batch), k_update)
-        return _select(is_forward, new, forward), _select(~is_forward, new, reset), key
+        new, _ = trainer.forward_sac.update(
+            select_tree(is_forward, forward, reset), batch_of(k_batch), k_update
+        )
+        return select_tree(is_forward, new, forward), select_tree(~is_forward, new, reset), key
 
     def stacked_update(c):
         agents, key = c

@@ -20,36 +20,12 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable
 
 import jax
 
 from arl_jax import config as config_lib
-from arl_jax.runner import check_memory, reduce_chunk, versions
+from arl_jax.host import check_memory, compile_and_time, median, reduce_chunk, versions
 from arl_jax.trainer import Trainer
-
-
-def compile_and_time(fn, args: tuple, repeats: int, between: Callable[[], None] | None = None):
-    """Compile jitted ``fn`` for ``args``, call it once to warm up, then time ``repeats`` calls, each
-    fed the previous call's first output (the donated state); ``between`` runs after each timed call
-    (outside its timing). Returns the compiled program, its compile seconds, the seconds of each
-    timed call and the last outputs."""
-    t0 = time.perf_counter()
-    compiled = fn.lower(*args).compile()
-    compile_s = time.perf_counter() - t0
-    out = jax.block_until_ready(compiled(*args))  # first call: allocation and warm-up
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(compiled(out[0]))
-        times.append(time.perf_counter() - t0)
-        if between is not None:
-            between()
-    return compiled, compile_s, times, out
-
-
-def median(xs: list[float]) -> float:
-    return sorted(xs)[len(xs) // 2]
 
 
 def measure(

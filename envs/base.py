@@ -38,11 +38,16 @@ class EnvState:
 
 
 class Env(abc.ABC):
-    """Base class: model loading, stepping and state setting for MJX envs.
+    """Base class: model loading, stepping and state setting for MJX envs; the whole contract the
+    trainer relies on.
 
-    Subclasses set ``observation_size``, ``action_size``, ``max_episode_steps``,
-    ``n_substeps`` and implement ``_observe``, ``success``,
-    ``sample_valid_state`` and ``sample_initial_state``.
+    Subclasses set ``observation_size``, ``action_size``, ``max_episode_steps`` and ``n_substeps``,
+    and implement ``_observe``, ``success``, ``in_initial_region``, ``sample_valid_state``,
+    ``sample_initial_state`` and ``probe_states``; they may override the hooks ``_ctrl`` (action to
+    actuator controls), ``_post_physics`` (after each physics step) and ``_observe_after`` (an
+    observation that depends on the action just taken). Every method is pure and jit-able, and
+    every EnvState it returns has the same shapes and dtypes, so the trainer can select between a
+    stepped state and a freshly sampled one.
     """
 
     name: str = "env"
@@ -73,13 +78,14 @@ class Env(abc.ABC):
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         """Advance ``n_substeps`` physics steps with ``action`` clipped to [-1, 1]."""
-        data = state.data.replace(ctrl=self._ctrl(jnp.clip(action, -1.0, 1.0)))
+        action = jnp.clip(action, -1.0, 1.0)
+        data = state.data.replace(ctrl=self._ctrl(state.data, action))
 
         def physics_step(d, _):
             return self._post_physics(mjx.step(self.mjx_model, d)), None
 
         data, _ = jax.lax.scan(physics_step, data, None, length=self.n_substeps)
-        return EnvState(data=data, obs=self._observe(data))
+        return EnvState(data=data, obs=self._observe_after(data, action))
 
     def is_finite(self, state: EnvState) -> jax.Array:
         """False where physics blew up (NaN or inf in qpos or qvel)."""
@@ -90,11 +96,16 @@ class Env(abc.ABC):
         return self.success(state).astype(jnp.float32)
 
     # Hooks for subclasses.
-    def _ctrl(self, action: jax.Array) -> jax.Array:
+    def _ctrl(self, data: mjx.Data, action: jax.Array) -> jax.Array:
+        """Actuator controls for ``action`` (in [-1, 1]) from the state ``data``."""
         return action
 
     def _post_physics(self, data: mjx.Data) -> mjx.Data:
         return data
+
+    def _observe_after(self, data: mjx.Data, action: jax.Array) -> jax.Array:
+        """The observation after a step with ``action``; by default ``_observe(data)``."""
+        return self._observe(data)
 
     @abc.abstractmethod
     def _observe(self, data: mjx.Data) -> jax.Array: ...
@@ -111,6 +122,13 @@ class Env(abc.ABC):
 
     @abc.abstractmethod
     def sample_initial_state(self, key: jax.Array) -> EnvState: ...
+
+    @abc.abstractmethod
+    def probe_states(self) -> tuple[EnvState, dict]:
+        """States ``[P]`` spread over the valid ones, and the grid that lays them out for the
+        curriculum figure: a dict of numpy arrays ``x`` ``[W]``, ``y`` ``[H]``, ``free`` ``[H, W]``
+        bool (P of them true, one per probe state in row-major order) and optionally ``x_label``,
+        ``y_label``."""
 
     def diagnostics(self, state: EnvState) -> dict[str, jax.Array]:
         """Named per-state flags worth logging (the trainer logs each as ``env/<name>``, the

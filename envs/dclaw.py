@@ -124,7 +124,7 @@ class _Claw(Env):
     action_size = 9
     n_claw = 9  # claw joints come first in qpos
 
-    def _targets(self, data: mjx.Data, action: jax.Array) -> jax.Array:
+    def _ctrl(self, data: mjx.Data, action: jax.Array) -> jax.Array:
         """Joint targets: the action mapped from [-1, 1] to each joint's range, clipped to it,
         then kept within MAX_JOINT_SPEED x dt of the joint's current position."""
         low, high = jnp.asarray(LOW), jnp.asarray(HIGH)
@@ -133,18 +133,11 @@ class _Claw(Env):
         reach = MAX_JOINT_SPEED * self.dt
         return jnp.clip(jnp.clip(target, q - reach, q + reach), low, high)
 
-    def step(self, state: EnvState, action: jax.Array) -> EnvState:
-        action = jnp.clip(action, -1.0, 1.0)
-        data = state.data.replace(ctrl=self._targets(state.data, action))
-
-        def physics_step(d, _):
-            return mjx.step(self.mjx_model, d), None
-
-        data, _ = jax.lax.scan(physics_step, data, None, length=self.n_substeps)
-        return EnvState(data=data, obs=self._observe_with(data, action))
-
     def _observe(self, data: mjx.Data) -> jax.Array:
         return self._observe_with(data, jnp.zeros(self.action_size, jnp.float32))
+
+    def _observe_after(self, data: mjx.Data, action: jax.Array) -> jax.Array:
+        return self._observe_with(data, action)
 
     @abc.abstractmethod
     def _observe_with(self, data: mjx.Data, last_action: jax.Array) -> jax.Array:

@@ -1,4 +1,5 @@
-"""antmaze_4way: contract, standing, walls, long random rollouts, agreement with C MuJoCo."""
+"""antmaze_4way: standing, walls, long random rollouts, agreement with C MuJoCo (its contract:
+test_env_contract.py)."""
 
 import jax
 import jax.numpy as jnp
@@ -29,15 +30,10 @@ def random_actions(seed, steps=STEPS):
     return jax.random.uniform(jax.random.PRNGKey(seed), (steps, 8), minval=-1, maxval=1)
 
 
-def test_contract_shapes_and_sizes():
-    env = ENV
-    assert (env.observation_size, env.action_size, env.max_episode_steps) == (29, 8, 2000)
-    assert env.dt == pytest.approx(0.05)
-    state = env.reset(jax.random.PRNGKey(0))
-    assert state.obs.shape == (29,)
-    final, obs = rollout(state, random_actions(0))
-    assert obs.shape == (STEPS, 29) and np.isfinite(np.asarray(obs)).all()
-    assert bool(env.is_finite(final)) and set(env.diagnostics(final)) == {"flipped"}
+def test_600_random_steps_stay_finite_and_upright_is_logged():
+    final, obs = rollout(ENV.reset(jax.random.PRNGKey(0)), random_actions(0))
+    assert np.isfinite(np.asarray(obs)).all() and bool(ENV.is_finite(final))
+    assert set(ENV.diagnostics(final)) == {"flipped"}
 
 
 def test_standing_still_under_zero_action():
@@ -85,7 +81,7 @@ def random_batch_rollout(n, steps):
     assert bool(jnp.all(env.maze.in_free_cell(state.obs[:, :2])))
 
 
-@pytest.mark.slow  # the contract test's 600 random steps cover the default run
+@pytest.mark.slow  # the 600 random steps above cover the default run
 def test_random_actions_stay_finite():
     random_batch_rollout(n=100, steps=200)
 

@@ -4,22 +4,29 @@ import jax.numpy as jnp
 import pytest
 
 from arl_jax import config as config_lib
-from arl_jax.curriculum import RULES, Signals, band_contains, get_rule
+from arl_jax.curriculum import RULES, Limits, Signals, band_contains, get_rule
 
 T = 5
 
 
-def sig(c=0.5, steps=0, home=False, q=0.0, lambdas=(0.3, 0.7)):
-    return Signals(
-        disc_prob=jnp.float32(c),
+def limits(lambdas=(0.3, 0.7)):
+    return Limits(
         lambda1=jnp.float32(lambdas[0]),
         lambda2=jnp.float32(lambdas[1]),
+        max_reset_steps=jnp.int32(T),
+        q_min=jnp.float32(-10.0),
+    )
+
+
+def sig(c=0.5, steps=0, home=False, q=0.0, lambdas=(0.3, 0.7)):
+    """A rule's two arguments: what it measures and what it compares that with."""
+    measured = Signals(
+        disc_prob=jnp.float32(c),
         reset_steps=jnp.int32(steps),
         in_initial_region=jnp.bool_(home),
         reset_q=jnp.float32(q),
-        q_min=jnp.float32(-10.0),
-        max_reset_steps=jnp.int32(T),
     )
+    return measured, limits(lambdas)
 
 
 class Env:
@@ -49,28 +56,28 @@ def test_unknown_method_lists_the_valid_ones():
 
 def test_ours_hands_over_inside_the_band_or_after_t_reset():
     rule = RULES["ours"]
-    assert all(yes(rule.hand_over(sig(c))) for c in (0.3, 0.5, 0.7))
-    assert not yes(rule.hand_over(sig(0.29))) and not yes(rule.hand_over(sig(0.71, steps=T - 1)))
-    assert yes(rule.hand_over(sig(0.99, steps=T)))
+    assert all(yes(rule.hand_over(*sig(c))) for c in (0.3, 0.5, 0.7))
+    assert not yes(rule.hand_over(*sig(0.29))) and not yes(rule.hand_over(*sig(0.71, steps=T - 1)))
+    assert yes(rule.hand_over(*sig(0.99, steps=T)))
     assert yes(rule.manual_reset_after_trial(jnp.bool_(False)))
     assert not yes(rule.manual_reset_after_trial(jnp.bool_(True)))
-    assert not yes(rule.abort_forward(sig(q=-1e9)))
-    assert not yes(rule.manual_reset_after_reset_step(jnp.int32(T), jnp.bool_(False), T))
+    assert not yes(rule.abort_forward(*sig(q=-1e9)))
+    assert not yes(rule.manual_reset_after_reset_step(jnp.int32(T), jnp.bool_(False), limits()))
     assert rewards(rule) == [0.25, 0.25] and rule.manual_reset_state(Env(), None) == "initial"
 
 
 def test_the_none_range_never_checks_the_discriminator():
     rule = RULES["ours"]
     none = (float("nan"), float("nan"))
-    assert not yes(rule.hand_over(sig(0.5, steps=T - 1, lambdas=none)))
-    assert yes(rule.hand_over(sig(0.5, steps=T, lambdas=none)))
+    assert not yes(rule.hand_over(*sig(0.5, steps=T - 1, lambdas=none)))
+    assert yes(rule.hand_over(*sig(0.5, steps=T, lambdas=none)))
     assert not yes(band_contains(0.5, jnp.nan, jnp.nan))
 
 
 def test_r3l_resets_for_exactly_t_reset_steps_and_ignores_c():
     rule = RULES["r3l"]
-    assert not yes(rule.hand_over(sig(0.5, steps=T - 1)))
-    assert yes(rule.hand_over(sig(0.0, steps=T)))
+    assert not yes(rule.hand_over(*sig(0.5, steps=T - 1)))
+    assert yes(rule.hand_over(*sig(0.0, steps=T)))
     assert yes(rule.manual_reset_after_trial(jnp.bool_(False)))
     assert not yes(rule.manual_reset_after_trial(jnp.bool_(True)))
     assert rewards(rule) == [0.25, 0.25]
@@ -80,7 +87,7 @@ def test_r3l_resets_for_exactly_t_reset_steps_and_ignores_c():
 def test_episodic_methods_reset_manually_after_every_episode(name, target):
     rule = RULES[name]
     assert not rule.has_reset_phase
-    assert yes(rule.hand_over(sig(0.0, steps=0)))
+    assert yes(rule.hand_over(*sig(0.0, steps=0)))
     assert yes(rule.manual_reset_after_trial(jnp.bool_(True)))
     assert yes(rule.manual_reset_after_trial(jnp.bool_(False)))
     assert rule.manual_reset_state(Env(), None) == target
@@ -88,13 +95,13 @@ def test_episodic_methods_reset_manually_after_every_episode(name, target):
 
 def test_lnt_aborts_on_low_reset_value_and_resets_manually_only_when_it_cannot_return():
     rule = RULES["lnt"]
-    assert yes(rule.abort_forward(sig(q=-10.5))) and not yes(rule.abort_forward(sig(q=-9.5)))
-    assert yes(rule.hand_over(sig(steps=1, home=True)))
-    assert not yes(rule.hand_over(sig(0.5, steps=T - 1, home=False)))  # C plays no part
+    assert yes(rule.abort_forward(*sig(q=-10.5))) and not yes(rule.abort_forward(*sig(q=-9.5)))
+    assert yes(rule.hand_over(*sig(steps=1, home=True)))
+    assert not yes(rule.hand_over(*sig(0.5, steps=T - 1, home=False)))  # C plays no part
     assert not yes(rule.manual_reset_after_trial(jnp.bool_(False)))
-    assert yes(rule.manual_reset_after_reset_step(jnp.int32(T), jnp.bool_(False), T))
-    assert not yes(rule.manual_reset_after_reset_step(jnp.int32(T), jnp.bool_(True), T))
-    assert not yes(rule.manual_reset_after_reset_step(jnp.int32(T - 1), jnp.bool_(False), T))
+    assert yes(rule.manual_reset_after_reset_step(jnp.int32(T), jnp.bool_(False), limits()))
+    assert not yes(rule.manual_reset_after_reset_step(jnp.int32(T), jnp.bool_(True), limits()))
+    assert not yes(rule.manual_reset_after_reset_step(jnp.int32(T - 1), jnp.bool_(False), limits()))
     assert rewards(rule) == [0.0, -1.0]
     cfg = config_lib.load(None, ["lnt.attempts=3", "reset.discount=0.5", "lnt.safety=0.3"])
     assert rule.reset_phase_limit(cfg, T) == 3 * T and RULES["ours"].reset_phase_limit(cfg, T) == T

@@ -1,4 +1,5 @@
-"""D'Claw: contract, holding the reset pose, the rate limit, a scripted valve turn, long random runs."""
+"""D'Claw: holding the reset pose, the rate limit, a scripted valve turn, long random runs (its
+contract: test_env_contract.py)."""
 
 import math
 
@@ -33,17 +34,10 @@ run_pose = jax.jit(lambda s, a: run(POSE, s, a))
 run_turn = jax.jit(lambda s, a: run(TURN, s, a))
 
 
-@pytest.mark.parametrize(
-    "env, sizes", [(POSE, (27, 9, 80, 0.05)), (TURN, (21, 9, 40, 0.1))], ids=["pose", "turn"]
-)
-def test_contract(env, sizes):
-    assert (env.observation_size, env.action_size, env.max_episode_steps) == sizes[:3]
-    assert env.dt == pytest.approx(sizes[3])
+@pytest.mark.parametrize("env", [POSE, TURN], ids=["pose", "turn"])
+def test_the_task_starts_at_rest_in_the_reset_pose(env):
     state = env.reset(jax.random.PRNGKey(0))
-    assert state.obs.shape == (env.observation_size,)
     np.testing.assert_allclose(state.obs[:9], RESET_POSE, atol=1e-6)
-    valid = jax.vmap(env.sample_valid_state)(jax.random.split(jax.random.PRNGKey(1), 500))
-    assert valid.obs.shape == (500, env.observation_size) and bool(jnp.all(jax.vmap(env.is_finite)(valid)))
     assert not bool(env.success(state)) and bool(env.in_initial_region(state))
 
 

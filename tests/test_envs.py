@@ -10,18 +10,11 @@ from envs.maze import LAYOUTS, Maze
 MAZES = ["maze2d_1way", "maze2d_2way", "maze2d_4way"]
 
 
-def test_unknown_env_lists_valid_names():
-    with pytest.raises(ValueError, match="maze2d_1way"):
-        envs.make("maze3d")
-
-
 @pytest.mark.parametrize("name", MAZES)
-def test_contract_shapes_and_no_nan(name):
+def test_random_actions_stay_finite_and_under_the_speed_limit(name):
     env = envs.make(name)
-    assert (env.observation_size, env.action_size, env.max_episode_steps) == (4, 2, 500)
     keys = jax.random.split(jax.random.PRNGKey(0), 16)
     state = jax.jit(jax.vmap(env.reset))(keys)
-    assert state.obs.shape == (16, 4)
 
     @jax.jit
     def rollout(state, key):
@@ -32,7 +25,6 @@ def test_contract_shapes_and_no_nan(name):
         return jax.lax.scan(body, state, jax.random.split(key, 300))
 
     state, obs = rollout(state, jax.random.PRNGKey(1))
-    assert obs.shape == (300, 16, 4)
     assert np.isfinite(np.asarray(obs)).all()
     assert np.abs(np.asarray(obs[..., 2:])).max() <= 5.0 + 1e-6
     assert bool(jnp.all(jax.vmap(env.is_finite)(state)))

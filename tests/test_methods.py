@@ -1,10 +1,14 @@
 """Each baseline's manual-reset rule inside the real step, on hand-built situations."""
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 from stepping import T_FORWARD, T_RESET, make, run_steps
 
-from arl_jax.trainer import RESET
+from arl_jax import config as config_lib
+from arl_jax.curriculum import RULES, Rule
+from arl_jax.trainer import RESET, Trainer
 
 
 def test_reset_rl_counts_every_episode_success_included():
@@ -56,3 +60,25 @@ def test_lnt_resets_manually_when_the_reset_policy_does_not_return():
     np.testing.assert_array_equal(m["reset/reward"][:T_RESET], -1)  # not home: in region - 1
     assert int(state.counters.manual_resets) == 1
     assert int(state.curriculum.phase) != RESET  # back in the initial region: forward again
+
+
+@dataclasses.dataclass(frozen=True)
+class HalfReset(Rule):
+    """A sixth method, whole in one class: reset phases of half T_reset, whatever C says."""
+
+    reads_band: bool = False
+
+    def hand_over(self, sig, lim):
+        return sig.reset_steps >= lim.max_reset_steps // 2
+
+
+def test_a_sixth_method_is_one_class(monkeypatch):
+    monkeypatch.setitem(RULES, "half_reset", HalfReset("half_reset", "toy: half-length reset phases"))
+    trainer, step, state = make("half_reset")
+    state, m = run_steps(step, state, 2 * (T_RESET // 2 + T_FORWARD))
+    expected = ([0] * (T_RESET // 2) + [1] * T_FORWARD) * 2
+    np.testing.assert_array_equal(m["curriculum/forward_fraction"], expected)
+    assert int(state.counters.manual_resets) == 2  # the inherited rule: a failed trial is reset
+    # ... and it trains beside the others in one program.
+    together = Trainer(config_lib.load("tiny", ["sweep_method=ours,half_reset"]))
+    assert [r.name for r in together.methods.rules] == ["ours", "half_reset"]

@@ -117,7 +117,7 @@ def test_a_seed_alone_equals_the_same_seed_in_a_batch_of_ten(tiny_cfg):
 
 
 def test_buffers_that_cannot_fit_fail_with_a_clear_message():
-    from arl_jax.runner import check_memory
+    from arl_jax.host import check_memory
 
     cfg = config_lib.load(None, ["seeds=1000", "steps=5000000000", "chunk_steps=1000"])
     trainer = Trainer(cfg)

@@ -134,9 +134,9 @@ def test_lnt_aborts_once_its_plain_reset_critic_has_learned_that_home_is_far():
     # (about -2.8 here) and stay above it.
     overrides = ["reset.discount=0.8", "reset.tau=0.1", "reset.learning_rate=1e-3", "steps=800"]
     trainer, state, m = _run("lnt", *overrides, "buffer.capacity=800", chunks=8)
-    _, q_min = trainer.methods.limits(0, trainer.cfg, trainer.derived.reset_steps)
-    assert float(q_min) == pytest.approx(-3.5, abs=1e-3)
+    q_min = trainer.methods.rules[0].abort_threshold(trainer.cfg, trainer.derived.reset_steps)
+    assert q_min == pytest.approx(-3.5, abs=1e-3)
     aborted = m["curriculum/trial_aborted"][:, 300:]
     assert np.nansum(m["curriculum/abort"][:, 300:]) >= 10 and np.nanmean(aborted) > 0.2
-    assert np.nanmean(m["reset/q"][:, 300:]) < float(q_min)
+    assert np.nanmean(m["reset/q"][:, 300:]) < q_min
     np.testing.assert_array_equal(state.counters.manual_resets < state.counters.trials, True)

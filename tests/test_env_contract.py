@@ -1,0 +1,63 @@
+"""The env contract (envs.base.Env), once for every env: sizes, pure compiled methods, states of one
+shape whatever made them, and probe grids."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+
+# observation size, action size, episode steps (T_forward and T_reset by default), control step (s)
+SIZES = {
+    "maze2d_1way": (4, 2, 500, 0.01),
+    "maze2d_2way": (4, 2, 500, 0.01),
+    "maze2d_4way": (4, 2, 500, 0.01),
+    "antmaze_4way": (29, 8, 2000, 0.05),
+    "dclaw_pose": (27, 9, 80, 0.05),
+    "dclaw_turn": (21, 9, 40, 0.1),
+}
+
+
+def test_every_env_is_listed():
+    assert sorted(envs.names()) == sorted(SIZES)
+    with pytest.raises(ValueError, match="maze2d_1way"):
+        envs.make("maze3d")
+
+
+@pytest.mark.parametrize("name", sorted(SIZES))
+def test_the_contract(name):
+    env = envs.make(name)
+    obs_size, act_size, horizon, dt = SIZES[name]
+    assert (env.observation_size, env.action_size, env.max_episode_steps) == (obs_size, act_size, horizon)
+    assert env.dt == pytest.approx(dt)
+    assert env.describe()["name"] == name
+
+    # reset and step compile once: what step returns has the shapes and dtypes of what it was given.
+    chex.clear_trace_counter()  # the counts are kept per function, across the parametrised envs
+    reset = jax.jit(chex.assert_max_traces(env.reset, n=1))
+    step = jax.jit(chex.assert_max_traces(env.step, n=1))
+    state = reset(jax.random.PRNGKey(0))
+    reset(jax.random.PRNGKey(1))
+    assert state.obs.shape == (obs_size,)
+    actions = jax.random.uniform(jax.random.PRNGKey(2), (3, act_size), minval=-2.0, maxval=2.0)
+    for action in actions:  # outside [-1, 1] too: step clips
+        state = step(state, action)
+    assert np.isfinite(np.asarray(state.obs)).all() and bool(env.is_finite(state))
+
+    # A manual reset selects between a stepped state and a sampled one: same pytree, shapes, dtypes.
+    keys = jax.random.split(jax.random.PRNGKey(3), 8)
+    for sampler in (env.sample_valid_state, env.sample_initial_state):
+        sampled = jax.vmap(sampler)(keys)
+        chex.assert_trees_all_equal_shapes_and_dtypes(jax.tree.map(lambda x: x[0], sampled), state)
+        assert bool(jnp.all(jax.vmap(env.is_finite)(sampled)))
+    initial = jax.vmap(env.sample_initial_state)(keys)
+    assert bool(jnp.all(jax.vmap(env.in_initial_region)(initial)))
+    for flag in (env.success(state), env.in_initial_region(state), *env.diagnostics(state).values()):
+        assert flag.shape == () and flag.dtype == jnp.bool_
+    assert env.reward(state) == env.success(state).astype(jnp.float32)
+
+    probe, grid = env.probe_states()
+    assert grid["free"].shape == (len(grid["y"]), len(grid["x"])) and grid["free"].dtype == bool
+    assert probe.obs.shape == (int(grid["free"].sum()), obs_size)
