@@ -5,6 +5,7 @@ chunk's metrics, and compile-then-time of a jitted function."""
 from __future__ import annotations
 
 import platform
+import re
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -89,3 +90,56 @@ def compile_and_time(fn, args: tuple, repeats: int, between: Callable[[], None] 
 
 def median(xs: list[float]) -> float:
     return sorted(xs)[len(xs) // 2]
+
+
+# HLO instructions that launch no kernel of their own (control flow is counted through its bodies).
+_NO_KERNEL = {
+    "parameter",
+    "constant",
+    "get-tuple-element",
+    "tuple",
+    "bitcast",
+    "while",
+    "conditional",
+    "call",
+    "after-all",
+    "opt-barrier",
+    "partition-id",
+    "replica-id",
+    "add-dependency",
+}
+_COMPUTATION = re.compile(r"^(?:ENTRY )?%?([\w.\-]+) .*\{$")
+_INSTRUCTION = re.compile(r"^\s*(?:ROOT )?%?[\w.\-]+ = .*? ([\w\-]+)\((.*)$")
+
+
+def kernel_launches(hlo_text: str) -> int:
+    """Kernels one call of a compiled program launches, counted from its optimized HLO
+    (``compiled.as_text()``): every instruction but the bookkeeping ones, a fusion as one, the body
+    of a loop times its known trip count (once where XLA does not know it), the larger branch of a
+    conditional. An estimate: a library call may launch several kernels, a copy none."""
+    computations: dict[str, list[tuple[str, str]]] = {}
+    entry, current = None, None
+    for line in hlo_text.splitlines():
+        if line.endswith("{") and (match := _COMPUTATION.match(line)):
+            current = computations.setdefault(match.group(1), [])
+            entry = match.group(1) if line.startswith("ENTRY") else entry
+        elif current is not None and (match := _INSTRUCTION.match(line)):
+            current.append((match.group(1), match.group(2)))
+
+    def count(name: str) -> int:
+        total = 0
+        for op, rest in computations.get(name, []):
+            if op == "while":
+                trips = re.search(r'"known_trip_count":\{"n":"(\d+)"', rest)
+                body = re.search(r"body=%?([\w.\-]+)", rest).group(1)
+                total += (int(trips.group(1)) if trips else 1) * count(body)
+            elif op == "conditional":
+                branches = re.findall(r"%([\w.\-]+)", rest.split("computations=")[-1])
+                total += max((count(b) for b in branches if b in computations), default=0)
+            elif op == "call":
+                total += count(re.search(r"to_apply=%?([\w.\-]+)", rest).group(1))
+            elif op not in _NO_KERNEL:
+                total += 1
+        return total
+
+    return count(entry) if entry else 0

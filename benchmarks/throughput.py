@@ -24,7 +24,7 @@ import time
 import jax
 
 from arl_jax import config as config_lib
-from arl_jax.host import check_memory, compile_and_time, median, reduce_chunk, versions
+from arl_jax.host import check_memory, compile_and_time, kernel_launches, median, reduce_chunk, versions
 from arl_jax.trainer import Trainer
 
 
@@ -60,6 +60,8 @@ def measure(
         "chunk_s_median": chunk_s,
         "step_ms": 1e3 * chunk_s / cfg.chunk_steps,
         "seed_steps_per_s": seeds * cfg.chunk_steps / chunk_s,
+        # From the compiled program, so every change shows what it removed (host.kernel_launches).
+        "kernels_per_step": kernel_launches(compiled.as_text()) / cfg.chunk_steps,
         "turns_seed_steps_per_s": [seeds * cfg.chunk_steps / t for t in chunk_times],
         **memory,
     }
@@ -200,7 +202,7 @@ def compare_methods(args) -> int:
         for label, r in results.items():
             print(
                 f"  {label:<40} {r['program_seeds']:>4} seeds {r['seed_steps_per_s']:>10,.0f} seed-steps/s"
-                f"  compile {r['compile_s']:.1f} s"
+                f"  {r['kernels_per_step']:,.0f} kernels/step  compile {r['compile_s']:.1f} s"
             )
     print(
         f"\n{'seeds/method':>12} {'apart':>10} {'together':>10} {'ratio':>6} {'axis cost':>9}"
@@ -280,14 +282,14 @@ def main(argv=None) -> int:
         print(json.dumps(row), flush=True)
 
     print(
-        f"\n{'seeds':>6} {'compile s':>10} {'ms/step':>9} {'seed-steps/s':>13} {'MB/seed':>8}"
+        f"\n{'seeds':>6} {'compile s':>10} {'ms/step':>9} {'seed-steps/s':>13} {'kernels':>8} {'MB/seed':>8}"
         f"   ({device.device_kind})"
     )
     for r in rows:
         mb = r.get("state_mb_per_seed", float("nan")) + r.get("temp_mb_per_seed", float("nan"))
         line = (
             f"{r['seeds']:>6} {r['compile_s']:>10.1f} {r['step_ms']:>9.3f} {r['seed_steps_per_s']:>13,.0f}"
-            f" {mb:>8.1f}"
+            f" {r['kernels_per_step']:>8.0f} {mb:>8.1f}"
         )
         if "python_loop" in r:
             loop, ratio = r["python_loop"]["seed_steps_per_s"], r["speedup_over_python_loop"]

@@ -21,7 +21,7 @@ def test_throughput_rows_and_the_scaling_plot(tmp_path, capsys):
     rows = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
     assert [r["seeds"] for r in rows] == [2]
     for r in rows:
-        assert r["seed_steps_per_s"] > 0 and r["compile_s"] > 0
+        assert r["seed_steps_per_s"] > 0 and r["compile_s"] > 0 and r["kernels_per_step"] > 1
         assert r["state_mb_per_seed"] > 0 and r["temp_mb_per_seed"] >= 0
         assert r["python_loop"]["seed_steps_per_s"] > 0 and r["speedup_over_python_loop"] > 0
         # The loop is timed in turns with the chunk: one pair of figures per timed chunk.

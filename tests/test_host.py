@@ -1,0 +1,21 @@
+"""Kernel launches counted from a compiled program's HLO (benchmarks print them with every row)."""
+
+import jax
+import jax.numpy as jnp
+
+from arl_jax.host import kernel_launches
+
+
+def _compiled(steps):
+    def body(x, _):
+        return jnp.sort(jnp.sin(x) @ x), None  # a matmul and a sort: never one fusion
+
+    fn = jax.jit(lambda x: jax.lax.scan(body, x, None, length=steps)[0])
+    return fn.lower(jnp.ones((8, 8))).compile().as_text()
+
+
+def test_a_loop_body_counts_once_per_trip():
+    few, many = kernel_launches(_compiled(3)), kernel_launches(_compiled(30))
+    per_trip = (many - few) / 27
+    assert per_trip >= 2 and per_trip == int(per_trip)  # at least the matmul and the sort
+    assert few - 3 * per_trip >= 0  # what runs outside the loop, once
