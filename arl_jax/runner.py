@@ -71,7 +71,9 @@ class StopRequest:
 
     def __exit__(self, *exc):
         for sig, handler in self.previous.items():
-            signal.signal(sig, handler)
+            # After a stop a late Ctrl-C has nothing left to stop: ignored while the run unwinds (the
+            # command line restores the handlers), so it cannot break into a destructor mid-exit.
+            signal.signal(sig, signal.SIG_IGN if self.requested else handler)
 
 
 def wait_for(tree) -> None:

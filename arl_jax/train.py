@@ -8,6 +8,7 @@ dedicated flags (--env, --method, --seeds, --steps, --seed).
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from pathlib import Path
@@ -131,6 +132,15 @@ def has_accelerator() -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _main(argv)
+    finally:  # a stopped run leaves Ctrl-C ignored while it unwinds (runner.StopRequest)
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     flags = {
         k: v

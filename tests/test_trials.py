@@ -18,7 +18,7 @@ from envs.maze2d import Maze2d
 class Coasting(Maze2d):
     """maze2d_1way in which actions push nothing: the ball coasts, so a test chooses its path."""
 
-    def _ctrl(self, action):
+    def _ctrl(self, data, action):
         return jnp.zeros_like(action)
 
 
