@@ -12,12 +12,12 @@ export PYTHONPATH=/tmp/site JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUF
 if [ ! -d /tmp/site/mujoco ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .wheels/*.whl
   nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv,noheader
-  python3 benchmarks/throughput.py --env maze2d_4way --seeds 10 --chunk 200 --repeats 3 \
+  python3 benchmarks/throughput.py --env maze2d_4way --seeds 10 --chunk 100 --repeats 3 \
     --capacity 200000 --methods ours,r3l,lnt,reset_rl,oracle_rl > "$OUT/methods_throughput.txt" 2>&1
   grep -v '^{' "$OUT/methods_throughput.txt" | tail -n 12
 fi
 left=$((budget - SECONDS))
 bash benchmarks/paper_run.sh "$run" "$left" "$OUT/run" --env maze2d_4way --seeds 10 \
   --sweep method=ours,r3l,lnt,reset_rl,oracle_rl --steps 500000 \
-  --set eval_every=25000 --set checkpoint.every=100000000
+  --set eval_every=10000 --set checkpoint.every=100000000
 python3 -m arl_jax.plot "$run" --out "$OUT/plots" > /dev/null && cat "$OUT/plots/table2.md"
