@@ -6,6 +6,8 @@
 # COPY_DIR, so what the run learned so far is kept even if the machine goes.
 #   bash benchmarks/paper_run.sh RUN_DIR BUDGET_S COPY_DIR [python -m arl_jax.train arguments]
 # The train arguments are read on the first call only; a resumed run keeps its saved config.
+# BUDGET_S must leave the call's own limit (the device's budget_left_s, at most 600 s) about 40 s
+# for the save, the last evaluation and the copy.
 set -uo pipefail
 run=${1:?run directory}; budget=${2:?seconds for this call}; copy=${3:?directory to copy logs to}
 shift 3
@@ -18,8 +20,14 @@ else
 fi
 left=$((budget - SECONDS))
 echo "== $(date -u +%FT%TZ) python -m arl_jax.train ${args[*]} (stops in ${left} s)" >> "$run.log"
+# Copies every 30 s too, so that a call cut off by its own limit still leaves the rows so far.
+( while sleep 30; do
+    cp "$run.log" "$copy/" 2>/dev/null; [ -f "$run/metrics.jsonl" ] && cp "$run/metrics.jsonl" "$copy/"
+  done ) &
+copier=$!
 timeout -k 30 -s INT "$left" python -m arl_jax.train "${args[@]}" --no-progress >> "$run.log" 2>&1
 echo "== exit $? after ${SECONDS} s" >> "$run.log"
+kill "$copier" 2>/dev/null
 cp "$run.log" "$copy/"
 for f in metrics.jsonl config.json; do [ -f "$run/$f" ] && cp "$run/$f" "$copy/"; done
 tail -n 5 "$run.log"

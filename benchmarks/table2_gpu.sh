@@ -4,11 +4,11 @@
 # carried in .wheels/, times the methods together against apart (benchmarks/throughput.py
 # --methods), then starts the run; each later call resumes it. Every call ends inside BUDGET_S
 # seconds and leaves the run's log, metrics and config in $OUT/run.
-#   bash benchmarks/table2_gpu.sh BUDGET_S
+#   bash benchmarks/table2_gpu.sh BUDGET_S   (under the call's limit: see paper_run.sh)
 set -uo pipefail
 budget=${1:?seconds this call may take}
 run=/tmp/arl_runs/table2_maze2d_4way
-export PYTHONPATH=/tmp/site JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
+export PYTHONPATH=/tmp/site:$PWD JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
 if [ ! -d /tmp/site/mujoco ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .wheels/*.whl
   nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv,noheader
