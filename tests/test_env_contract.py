@@ -49,11 +49,10 @@ def test_the_contract(name):
     # A manual reset selects between a stepped state and a sampled one: same pytree, shapes, dtypes.
     keys = jax.random.split(jax.random.PRNGKey(3), 8)
     for sampler in (env.sample_valid_state, env.sample_initial_state):
-        sampled = jax.vmap(sampler)(keys)
+        sampled = jax.jit(jax.vmap(sampler))(keys)
         chex.assert_trees_all_equal_shapes_and_dtypes(jax.tree.map(lambda x: x[0], sampled), state)
         assert bool(jnp.all(jax.vmap(env.is_finite)(sampled)))
-    initial = jax.vmap(env.sample_initial_state)(keys)
-    assert bool(jnp.all(jax.vmap(env.in_initial_region)(initial)))
+    assert bool(jnp.all(jax.vmap(env.in_initial_region)(sampled)))  # the initial distribution's
     for flag in (env.success(state), env.in_initial_region(state), *env.diagnostics(state).values()):
         assert flag.shape == () and flag.dtype == jnp.bool_
     assert env.reward(state) == env.success(state).astype(jnp.float32)

@@ -10,7 +10,9 @@ from envs.maze import LAYOUTS, Maze
 MAZES = ["maze2d_1way", "maze2d_2way", "maze2d_4way"]
 
 
-@pytest.mark.parametrize("name", MAZES)
+@pytest.mark.parametrize(
+    "name", [pytest.param(m, marks=pytest.mark.slow) if m != "maze2d_4way" else m for m in MAZES]
+)  # one maze by default: the same point mass, other walls
 def test_random_actions_stay_finite_and_under_the_speed_limit(name):
     env = envs.make(name)
     keys = jax.random.split(jax.random.PRNGKey(0), 16)

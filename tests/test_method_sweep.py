@@ -34,7 +34,15 @@ def together():
     return _trained([f"sweep_method={','.join(METHODS)}"])
 
 
-@pytest.mark.parametrize("method", METHODS)
+# LNT, the second of the program's rules, differs from ours in every answer; the other two are slow
+# only for the compile each needs.
+SLOW = pytest.mark.slow
+
+
+ALONE = [pytest.param("ours", marks=SLOW), "lnt", pytest.param("oracle_rl", marks=SLOW)]
+
+
+@pytest.mark.parametrize("method", ALONE)
 def test_a_seed_inside_a_several_method_program_equals_it_in_a_program_of_its_own(together, method):
     trainer, state, metrics = together
     rows = [i for i, g in enumerate(trainer.seed_groups()) if g.method == method]
@@ -53,6 +61,16 @@ def test_a_seed_inside_a_several_method_program_equals_it_in_a_program_of_its_ow
         assert np.nansum(metrics["curriculum/abort"][rows]) > 0
     if method == "oracle_rl":
         assert np.all(metrics["curriculum/forward_fraction"][rows] == 1.0)
+
+
+def test_each_seed_follows_its_own_rule_inside_the_program(together):
+    trainer, _, metrics = together
+    method = np.asarray([g.method for g in trainer.seed_groups()])
+    forward = metrics["curriculum/forward_fraction"]
+    assert np.all(forward[method == "oracle_rl"] == 1.0)  # no reset phase at all
+    assert np.all(forward[method != "oracle_rl"].mean(axis=1) < 1.0)  # the others reset
+    assert np.nansum(metrics["curriculum/abort"][method == "lnt"]) > 0
+    assert np.nansum(metrics["curriculum/abort"][method != "lnt"]) == 0
 
 
 def test_groups_labels_and_the_method_index():

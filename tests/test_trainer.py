@@ -99,6 +99,7 @@ def test_chunk_compiles_once(tiny_cfg):
     assert np.isfinite(np.asarray(metrics["forward/critic_loss"])).any(axis=1).all()  # updates ran
 
 
+@pytest.mark.slow  # a seed in a larger program is also checked by test_method_sweep.py, by default
 def test_a_seed_alone_equals_the_same_seed_in_a_batch_of_ten(tiny_cfg):
     many = Trainer(config_lib.load("tiny", ["seeds=10"]))
     one = Trainer(config_lib.load("tiny", ["seeds=1"]))
