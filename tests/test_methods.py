@@ -1,18 +1,45 @@
-"""Each baseline's manual-reset rule inside the real step, on hand-built situations."""
+"""Each baseline's manual-reset rule inside the real step, on hand-built situations; and a sixth
+method added as one class."""
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from stepping import T_FORWARD, T_RESET, make, run_steps
 
-from arl_jax import config as config_lib
 from arl_jax.curriculum import RULES, Rule
-from arl_jax.trainer import RESET, Trainer
+from arl_jax.trainer import RESET
 
 
-def test_reset_rl_counts_every_episode_success_included():
-    trainer, step, state = make("reset_rl")
+@dataclasses.dataclass(frozen=True)
+class HalfReset(Rule):
+    """A sixth method, whole in one class: reset phases of half T_reset, whatever C says."""
+
+    reads_band: bool = False
+
+    def hand_over(self, sig, lim):
+        return sig.reset_steps >= lim.max_reset_steps // 2
+
+
+@pytest.fixture(scope="module")
+def program():
+    """One compiled single-seed step for the methods below (a method sweep: each test starts a seed
+    of its method), the sixth method registered as a user would."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setitem(RULES, "half_reset", HalfReset("half_reset", "toy: half-length reset phases"))
+        trainer, step, _ = make("ours", "sweep_method=r3l,reset_rl,oracle_rl,half_reset")
+        yield trainer, step
+
+
+def start(program, method):
+    trainer, step = program
+    return trainer, step, trainer.init(jax.random.PRNGKey(0), method=trainer.methods.index(method))
+
+
+def test_reset_rl_counts_every_episode_success_included(program):
+    trainer, step, state = start(program, "reset_rl")
     state = state.replace(env=trainer.env.at_rest(trainer.env.goal_xy))
     state, m = run_steps(step, state, 3 * T_FORWARD)
     assert m["curriculum/forward_fraction"].min() == 1.0  # no reset phase at all
@@ -22,8 +49,8 @@ def test_reset_rl_counts_every_episode_success_included():
     assert np.abs(xy - np.asarray(trainer.env.initial_xy)).max() <= 0.1 + 1e-6
 
 
-def test_oracle_rl_resets_to_uniform_valid_states():
-    trainer, step, state = make("oracle_rl")
+def test_oracle_rl_resets_to_uniform_valid_states(program):
+    trainer, step, state = start(program, "oracle_rl")
     starts = []
     for _ in range(12):
         state, _ = run_steps(step, state, T_FORWARD)
@@ -34,8 +61,8 @@ def test_oracle_rl_resets_to_uniform_valid_states():
     assert all(bool(trainer.env.maze.in_free_cell(jnp.asarray(p))) for p in starts)
 
 
-def test_r3l_resets_for_exactly_t_reset_steps_whatever_c_says():
-    trainer, step, state = make("r3l")
+def test_r3l_resets_for_exactly_t_reset_steps_whatever_c_says(program):
+    trainer, step, state = start(program, "r3l")
     state, m = run_steps(step, state, 2 * (T_RESET + T_FORWARD))
     expected = ([0] * T_RESET + [1] * T_FORWARD) * 2
     np.testing.assert_array_equal(m["curriculum/forward_fraction"], expected)
@@ -62,23 +89,9 @@ def test_lnt_resets_manually_when_the_reset_policy_does_not_return():
     assert int(state.curriculum.phase) != RESET  # back in the initial region: forward again
 
 
-@dataclasses.dataclass(frozen=True)
-class HalfReset(Rule):
-    """A sixth method, whole in one class: reset phases of half T_reset, whatever C says."""
-
-    reads_band: bool = False
-
-    def hand_over(self, sig, lim):
-        return sig.reset_steps >= lim.max_reset_steps // 2
-
-
-def test_a_sixth_method_is_one_class(monkeypatch):
-    monkeypatch.setitem(RULES, "half_reset", HalfReset("half_reset", "toy: half-length reset phases"))
-    trainer, step, state = make("half_reset")
+def test_a_sixth_method_is_one_class(program):
+    trainer, step, state = start(program, "half_reset")
     state, m = run_steps(step, state, 2 * (T_RESET // 2 + T_FORWARD))
     expected = ([0] * (T_RESET // 2) + [1] * T_FORWARD) * 2
     np.testing.assert_array_equal(m["curriculum/forward_fraction"], expected)
     assert int(state.counters.manual_resets) == 2  # the inherited rule: a failed trial is reset
-    # ... and it trains beside the others in one program.
-    together = Trainer(config_lib.load("tiny", ["sweep_method=ours,half_reset"]))
-    assert [r.name for r in together.methods.rules] == ["ours", "half_reset"]
