@@ -7,6 +7,7 @@
 set -uo pipefail
 out=${1:?out dir}; train_s=${2:?seconds of training}; part=${3:-all}
 export PYTHONUNBUFFERED=1
+export PYTHONPATH="${PYTHONPATH:+$PYTHONPATH:}$PWD"  # benchmarks/*.py import arl_jax from the repository
 mkdir -p "$out"
 case $part in all|bench|bench1|bench2|train|learn) ;; *) echo "unknown part: $part" >&2; exit 2;; esac
 sets=(--set checkpoint.buffers=false --set checkpoint.every=100000000)
