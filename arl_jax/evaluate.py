@@ -20,7 +20,7 @@ from arl_jax.trainer import Trainer
 
 
 def _load(target: Path, seed_index: int | None):
-    """Config, trainer and the agents' state of a run directory or one checkpoint step folder."""
+    """The trainer and the agents' state of a run directory or one checkpoint step folder, and its step."""
     run_dir, step = target, None
     if (target / "_CHECKPOINT_METADATA").exists() or target.parent.name == "checkpoints":
         run_dir, step = target.parent.parent, int(target.name)
@@ -49,7 +49,7 @@ def _load(target: Path, seed_index: int | None):
     state = jax.tree.map(
         lambda x: jnp.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x, state
     )
-    return cfg, trainer, state, step
+    return trainer, state, step
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {why}", file=sys.stderr)
             return 2
     try:
-        cfg, trainer, state, step = _load(args.target, args.seed_index)
+        trainer, state, step = _load(args.target, args.seed_index)
     except checkpoint_lib.CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

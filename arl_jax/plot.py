@@ -151,6 +151,11 @@ def results_table(runs) -> list[dict]:
     return table
 
 
+def _mean_std(entry: dict, name: str, digits: int) -> str:
+    """A results_table entry's ``name`` (AS, SR or MR) as mean ± std."""
+    return f"{entry[f'{name}_mean']:.{digits}f} ± {entry[f'{name}_std']:.{digits}f}"
+
+
 def write_table(table: list[dict], out: Path) -> None:
     with open(out / "results.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(table[0]))
@@ -164,8 +169,7 @@ def write_table(table: list[dict], out: Path) -> None:
     for t in table:
         lines.append(
             f"| {t['env']} | {t['method']} | {t['steps']:,} | {t['seeds']} "
-            f"| {t['AS_mean']:.1f} ± {t['AS_std']:.1f} "
-            f"| {t['SR_mean']:.2f} ± {t['SR_std']:.2f} | {t['MR_mean']:.1f} ± {t['MR_std']:.1f} |"
+            f"| {_mean_std(t, 'AS', 1)} | {_mean_std(t, 'SR', 2)} | {_mean_std(t, 'MR', 1)} |"
         )
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
@@ -175,10 +179,6 @@ def banded_groups(meta: dict) -> list[int]:
     first group if none does."""
     groups = zip(methods_of(meta), ranges_of(meta), strict=True)
     return [i for i, (method, r) in enumerate(groups) if method == "ours" and r != "none"] or [0]
-
-
-def _cell(values: list[float], digits: int) -> str:
-    return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}" if values else "-"
 
 
 TABLE2_ORDER = ("reset_rl", "oracle_rl", "lnt", "r3l", "ours")  # the paper's rows, top to bottom
@@ -205,9 +205,9 @@ def table2(table: list[dict]) -> str:
                 row += ["-"] * 4
                 continue
             row += [
-                f"{t['AS_mean']:.1f} ± {t['AS_std']:.1f}",
-                f"{t['SR_mean']:.2f} ± {t['SR_std']:.2f}",
-                f"{t['MR_mean']:.0f} ± {t['MR_std']:.0f}",
+                _mean_std(t, "AS", 1),
+                _mean_std(t, "SR", 2),
+                _mean_std(t, "MR", 0),
                 f"{t['steps']:,} ({t['seeds']} seed{'s' if t['seeds'] != 1 else ''})",
             ]
         lines.append("| " + " | ".join(row) + " |")

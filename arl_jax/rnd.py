@@ -9,6 +9,7 @@ from flax import struct
 
 from arl_jax.config import RNDConfig
 from arl_jax.networks import MLP
+from arl_jax.trees import select_tree
 
 
 @struct.dataclass
@@ -83,7 +84,7 @@ class RND:
         bonus = self.bonus(state, next_obs)
         window = self.cfg.std_window if self.cfg.reward_scale == "recent" else None
         recorded = state.bonus_stats.add(bonus, window)
-        stats = jax.tree.map(lambda new, old: jnp.where(record, new, old), recorded, state.bonus_stats)
+        stats = select_tree(record, recorded, state.bonus_stats)
         reward = bonus if self.cfg.reward_scale == "raw" else bonus / stats.std()
         return reward, state.replace(bonus_stats=stats), bonus
 

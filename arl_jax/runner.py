@@ -132,11 +132,6 @@ def sized_for_this_machine(cfg: Config, resume: bool) -> tuple[Config, Trainer]:
     return cfg, Trainer(cfg)
 
 
-def ensure_writable(run_dir: Path) -> None:
-    """Create ``run_dir`` and check that files can be written in it: before anything compiles."""
-    RunDirectory(run_dir).ensure_writable()
-
-
 def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool = False) -> Path:
     """Train ``cfg`` and write the run directory; with ``resume``, continue from its latest checkpoint."""
     run_dir = RunDirectory(out_dir)

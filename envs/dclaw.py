@@ -134,14 +134,11 @@ class _Claw(Env):
         return jnp.clip(jnp.clip(target, q - reach, q + reach), low, high)
 
     def _observe(self, data: mjx.Data) -> jax.Array:
-        return self._observe_with(data, jnp.zeros(self.action_size, jnp.float32))
-
-    def _observe_after(self, data: mjx.Data, action: jax.Array) -> jax.Array:
-        return self._observe_with(data, action)
+        return self._observe_after(data, jnp.zeros(self.action_size, jnp.float32))
 
     @abc.abstractmethod
-    def _observe_with(self, data: mjx.Data, last_action: jax.Array) -> jax.Array:
-        """The observation of ``data`` after ``last_action``."""
+    def _observe_after(self, data: mjx.Data, action: jax.Array) -> jax.Array:
+        """The observation of ``data`` after ``action`` (the last action is part of it)."""
 
     def claw_state(self, claw_qpos: jax.Array, valve_angle: jax.Array | None = None) -> EnvState:
         """The claw at rest at ``claw_qpos`` (and the valve at ``valve_angle``), targets on the pose."""
@@ -187,7 +184,7 @@ class DClawPose(_Claw):
         super().__init__(claw_xml(valve=False))
         self.target = jnp.asarray(SPLAY_POSE)
 
-    def _observe_with(self, data: mjx.Data, last_action: jax.Array) -> jax.Array:
+    def _observe_after(self, data: mjx.Data, last_action: jax.Array) -> jax.Array:
         q = data.qpos[:9]
         return jnp.concatenate([q, last_action, self.target - q]).astype(jnp.float32)
 
@@ -255,7 +252,7 @@ class DClawTurn(_Claw):
     def valve_angle(self, state: EnvState) -> jax.Array:
         return jnp.arctan2(state.obs[..., 10], state.obs[..., 9])
 
-    def _observe_with(self, data: mjx.Data, last_action: jax.Array) -> jax.Array:
+    def _observe_after(self, data: mjx.Data, last_action: jax.Array) -> jax.Array:
         angle = data.qpos[9]
         error = wrap(VALVE_GOAL - angle)
         return jnp.concatenate(
