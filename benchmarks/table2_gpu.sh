@@ -1,22 +1,26 @@
 #!/usr/bin/env bash
 # Table II on one GPU (issue 18): the five methods x 10 seeds on maze2d_4way at the paper's settings
 # in one program, over several commands on one warm machine. The first call installs the wheels
-# carried in .wheels/, times the methods together against apart (benchmarks/throughput.py
-# --methods), then starts the run; each later call resumes it. Every call ends inside BUDGET_S
+# carried in .wheels/ and starts the run; each later call resumes it. With --throughput, the call
+# first times the methods together against apart (benchmarks/throughput.py --methods; seven
+# compiles, about five minutes), then trains with what is left. Every call ends inside BUDGET_S
 # seconds and leaves the run's log, metrics and config in $OUT/run.
-#   bash benchmarks/table2_gpu.sh BUDGET_S   (under the call's limit: see paper_run.sh)
+#   bash benchmarks/table2_gpu.sh BUDGET_S [--throughput]   (under the call's limit: see paper_run.sh)
 set -uo pipefail
-budget=${1:?seconds this call may take}
+budget=${1:?seconds this call may take}; throughput=${2:-}
 run=/tmp/arl_runs/table2_maze2d_4way
 export PYTHONPATH=/tmp/site:$PWD JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
 if [ ! -d /tmp/site/mujoco ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .wheels/*.whl
   nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv,noheader
+fi
+if [ "$throughput" = --throughput ]; then
   python3 benchmarks/throughput.py --env maze2d_4way --seeds 10 --chunk 100 --repeats 3 \
     --capacity 200000 --methods ours,r3l,lnt,reset_rl,oracle_rl > "$OUT/methods_throughput.txt" 2>&1
   grep -v '^{' "$OUT/methods_throughput.txt" | tail -n 12
 fi
 left=$((budget - SECONDS))
+[ "$left" -gt 90 ] || { echo "no time left to train ($left s)"; exit 0; }
 bash benchmarks/paper_run.sh "$run" "$left" "$OUT/run" --env maze2d_4way --seeds 10 \
   --sweep method=ours,r3l,lnt,reset_rl,oracle_rl --steps 500000 \
   --set eval_every=10000 --set checkpoint.every=100000000
