@@ -172,9 +172,10 @@ def compare_methods(args) -> int:
     together = [f"sweep_method={','.join(names)}"]
     summary = []
     for n in [int(s) for s in args.seeds.split(",")]:
-        runs = [(f"{m} alone", [f"method={m}"], None) for m in names]
-        runs += [(f"{'+'.join(names)} together", together, None)]
+        # The rows that answer most come first, so a run cut short still has them.
+        runs = [(f"{'+'.join(names)} together", together, None)]
         runs += [(f"{names[0]} in the {len(names)}-method program", together, n)]
+        runs += [(f"{m} alone", [f"method={m}"], None) for m in names]
         results = {}
         for label, overrides, first in runs:
             result = measure(_config(args, n, overrides), args.repeats, first_seeds=first)
