@@ -7,6 +7,7 @@ from __future__ import annotations
 import platform
 import re
 import time
+from collections import Counter
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -117,6 +118,13 @@ def kernel_launches(hlo_text: str) -> int:
     (``compiled.as_text()``): every instruction but the bookkeeping ones, a fusion as one, the body
     of a loop times its known trip count (once where XLA does not know it), the larger branch of a
     conditional. An estimate: a library call may launch several kernels, a copy none."""
+    return sum(kernels_by_kind(hlo_text).values())
+
+
+def kernels_by_kind(hlo_text: str) -> Counter[str]:
+    """``kernel_launches`` split by what launches them: ``fusion:kLoop`` (and XLA's other fusion
+    kinds; a custom fusion by its backend, such as ``fusion:__triton_gemm``), ``custom-call:TARGET``
+    (a library call such as cuBLAS), else the instruction's name (``copy``, ``sort``...)."""
     computations: dict[str, list[tuple[str, str]]] = {}
     entry, current = None, None
     for line in hlo_text.splitlines():
@@ -126,20 +134,32 @@ def kernel_launches(hlo_text: str) -> int:
         elif current is not None and (match := _INSTRUCTION.match(line)):
             current.append((match.group(1), match.group(2)))
 
-    def count(name: str) -> int:
-        total = 0
+    def count(name: str) -> Counter[str]:
+        total: Counter[str] = Counter()
         for op, rest in computations.get(name, []):
             if op == "while":
                 trips = re.search(r'"known_trip_count":\{"n":"(\d+)"', rest)
-                body = re.search(r"body=%?([\w.\-]+)", rest).group(1)
-                total += (int(trips.group(1)) if trips else 1) * count(body)
+                body = count(re.search(r"body=%?([\w.\-]+)", rest).group(1))
+                total.update({k: v * (int(trips.group(1)) if trips else 1) for k, v in body.items()})
             elif op == "conditional":
                 branches = re.findall(r"%([\w.\-]+)", rest.split("computations=")[-1])
-                total += max((count(b) for b in branches if b in computations), default=0)
+                counts = [count(b) for b in branches if b in computations]
+                total.update(max(counts, key=lambda c: sum(c.values()), default=Counter()))
             elif op == "call":
-                total += count(re.search(r"to_apply=%?([\w.\-]+)", rest).group(1))
+                total.update(count(re.search(r"to_apply=%?([\w.\-]+)", rest).group(1)))
             elif op not in _NO_KERNEL:
-                total += 1
+                total[_kind(op, rest)] += 1
         return total
 
-    return count(entry) if entry else 0
+    return count(entry) if entry else Counter()
+
+
+def _kind(op: str, rest: str) -> str:
+    if op == "custom-call":
+        target = re.search(r'custom_call_target="([^"]+)"', rest)
+        return f"custom-call:{target.group(1) if target else '?'}"
+    if op == "fusion":
+        backend = re.search(r'"fusion_backend_config":\{"kind":"([^"]+)"', rest)
+        kind = re.search(r"kind=(k\w+)", rest)
+        return f"fusion:{backend.group(1) if backend else kind.group(1) if kind else '?'}"
+    return op

@@ -24,7 +24,7 @@ import time
 import jax
 
 from arl_jax import config as config_lib
-from arl_jax.host import check_memory, compile_and_time, kernel_launches, median, reduce_chunk, versions
+from arl_jax.host import check_memory, compile_and_time, kernels_by_kind, median, reduce_chunk, versions
 from arl_jax.trainer import Trainer
 
 
@@ -53,6 +53,7 @@ def measure(
     run_chunk = jax.jit(run, donate_argnums=0)
     compiled, compile_s, chunk_times, _ = compile_and_time(run_chunk, (state,), repeats, between)
     chunk_s = median(chunk_times)
+    kinds = kernels_by_kind(compiled.as_text())
     memory = memory_per_seed(compiled, seeds)
     result = {
         "program_seeds": seeds,
@@ -60,8 +61,9 @@ def measure(
         "chunk_s_median": chunk_s,
         "step_ms": 1e3 * chunk_s / cfg.chunk_steps,
         "seed_steps_per_s": seeds * cfg.chunk_steps / chunk_s,
-        # From the compiled program, so every change shows what it removed (host.kernel_launches).
-        "kernels_per_step": kernel_launches(compiled.as_text()) / cfg.chunk_steps,
+        # From the compiled program, so every change shows what it removed (host.kernels_by_kind).
+        "kernels_per_step": sum(kinds.values()) / cfg.chunk_steps,
+        "kernels_per_step_by_kind": {k: v / cfg.chunk_steps for k, v in kinds.most_common()},
         "turns_seed_steps_per_s": [seeds * cfg.chunk_steps / t for t in chunk_times],
         **memory,
     }
@@ -205,6 +207,7 @@ def compare_methods(args) -> int:
                 f"  {label:<40} {r['program_seeds']:>4} seeds {r['seed_steps_per_s']:>10,.0f} seed-steps/s"
                 f"  {r['kernels_per_step']:,.0f} kernels/step  compile {r['compile_s']:.1f} s"
             )
+            print(f"  {'':<40} {_kinds_line(r['kernels_per_step_by_kind'])}")
     print(
         f"\n{'seeds/method':>12} {'apart':>10} {'together':>10} {'ratio':>6} {'axis cost':>9}"
         f"   ({device.device_kind})"
@@ -303,7 +306,14 @@ def main(argv=None) -> int:
                 f" floor {f['floor_ms_per_step']:.3f} ms ({100 * f['fraction_of_floor']:.0f}% of the time)"
             )
         print(line)
+        print(f"{'':>6} kernels per step: {_kinds_line(r['kernels_per_step_by_kind'])}")
     return 0
+
+
+def _kinds_line(kinds: dict[str, float], top: int = 6) -> str:
+    shown = ", ".join(f"{k} {v:,.0f}" for k, v in list(kinds.items())[:top])
+    rest = sum(list(kinds.values())[top:])
+    return shown + (f", other {rest:,.0f}" if rest else "")
 
 
 if __name__ == "__main__":

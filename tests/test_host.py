@@ -3,7 +3,7 @@
 import jax
 import jax.numpy as jnp
 
-from arl_jax.host import kernel_launches
+from arl_jax.host import kernel_launches, kernels_by_kind
 
 
 def _compiled(steps):
@@ -19,3 +19,11 @@ def test_a_loop_body_counts_once_per_trip():
     per_trip = (many - few) / 27
     assert per_trip >= 2 and per_trip == int(per_trip)  # at least the matmul and the sort
     assert few - 3 * per_trip >= 0  # what runs outside the loop, once
+
+
+def test_kinds_add_up_to_the_launches_and_name_what_launches_them():
+    hlo = _compiled(30)
+    kinds = kernels_by_kind(hlo)
+    assert sum(kinds.values()) == kernel_launches(hlo)
+    assert kinds["sort"] == 30  # one sort per trip, never fused
+    assert any(k.startswith("fusion:") for k in kinds)
