@@ -1,6 +1,7 @@
 """What runs on the host beside the compiled step, shared by the runner and the benchmarks: the
 versions a result was made with, a memory check before allocating, the on-device reduction of a
-chunk's metrics, and compile-then-time of a jitted function."""
+chunk's metrics, compile-then-time of a jitted function, and the kernels a compiled program
+launches."""
 
 from __future__ import annotations
 
