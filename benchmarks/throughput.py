@@ -16,8 +16,10 @@ several-method program with every seed following the first method, against that 
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import os
+import re
 import sys
 import time
 
@@ -29,12 +31,18 @@ from arl_jax.trainer import Trainer
 
 
 def measure(
-    cfg: config_lib.Config, repeats: int, loop_steps: int = 0, first_seeds: int | None = None
+    cfg: config_lib.Config,
+    repeats: int,
+    loop_steps: int = 0,
+    first_seeds: int | None = None,
+    hlo_path: str | None = None,
 ) -> dict:
     """The vmapped, scanned chunk's speed; with ``loop_steps``, also the per-seed Python loop's
     (``PythonLoop``), timed in turns with the chunk (one chunk, then ``loop_steps`` loop steps per
     seed, ``repeats`` times), so a host whose speed drifts (a shared CPU) slows both alike. With
-    ``first_seeds``, only the program's first that many seeds run (one method of a method sweep)."""
+    ``first_seeds``, only the program's first that many seeds run (one method of a method sweep).
+    With ``hlo_path``, the compiled program's optimized HLO is written there, gzipped, to study
+    its kernels away from the device."""
     trainer = Trainer(cfg)
     check_memory(trainer, jax.devices()[0])
     state = trainer.init_all()
@@ -53,7 +61,11 @@ def measure(
     run_chunk = jax.jit(run, donate_argnums=0)
     compiled, compile_s, chunk_times, _ = compile_and_time(run_chunk, (state,), repeats, between)
     chunk_s = median(chunk_times)
-    kinds = kernels_by_kind(compiled.as_text())
+    hlo = compiled.as_text()
+    kinds = kernels_by_kind(hlo)
+    if hlo_path:
+        with gzip.open(hlo_path, "wt") as f:
+            f.write(hlo)
     memory = memory_per_seed(compiled, seeds)
     result = {
         "program_seeds": seeds,
@@ -167,6 +179,13 @@ def _config(args, seeds: int, overrides: list[str]) -> config_lib.Config:
     )
 
 
+def _hlo_path(args, name: str) -> str | None:
+    if not args.hlo_dir:
+        return None
+    os.makedirs(args.hlo_dir, exist_ok=True)
+    return os.path.join(args.hlo_dir, f"{args.env}_{name}.hlo.txt.gz")
+
+
 def compare_methods(args) -> int:
     """Rows for the methods apart, together, and the method axis's cost (module docstring)."""
     device = jax.devices()[0]
@@ -180,7 +199,8 @@ def compare_methods(args) -> int:
         runs += [(f"{m} alone", [f"method={m}"], None) for m in names]
         results = {}
         for label, overrides, first in runs:
-            result = measure(_config(args, n, overrides), args.repeats, first_seeds=first)
+            hlo = _hlo_path(args, f"{n}seeds_" + re.sub(r"[^A-Za-z0-9]+", "_", label))
+            result = measure(_config(args, n, overrides), args.repeats, first_seeds=first, hlo_path=hlo)
             results[label] = result
             row = {
                 "benchmark": "methods",
@@ -233,6 +253,7 @@ def main(argv=None) -> int:
         metavar="STEPS",
         help="also time the per-seed Python-loop version: STEPS env steps per seed after each timed chunk",
     )
+    p.add_argument("--hlo-dir", help="write each row's optimized HLO here (gzipped text)")
     p.add_argument("--floor", action="store_true", help="also report XLA's cost analysis against the device")
     p.add_argument(
         "--methods",
@@ -251,7 +272,7 @@ def main(argv=None) -> int:
     for n in [int(s) for s in args.seeds.split(",")]:
         cfg = _config(args, n, [])
         try:
-            result = measure(cfg, args.repeats, args.python_loop)
+            result = measure(cfg, args.repeats, args.python_loop, hlo_path=_hlo_path(args, f"{n}seeds"))
         except config_lib.ConfigError as e:
             print(f"seeds={n}: skipped: {e}", file=sys.stderr)
             continue
