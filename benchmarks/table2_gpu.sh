@@ -4,9 +4,9 @@
 # carried in .wheels/ and starts the run; each later call resumes it. With --throughput, the call
 # first times the methods together against apart (benchmarks/throughput.py --methods; seven
 # compiles, about five minutes), then trains with what is left. Every call ends inside BUDGET_S
-# seconds and leaves the run's log, metrics (gzipped) and config in $OUT/run, and with --throughput
-# the rows in $OUT/methods_throughput.txt and their optimized HLO in $OUT/hlo.tar (few files: a
-# call returns at most eight).
+# seconds and leaves the run's log, metrics (gzipped) and config in $OUT/run, the curriculum
+# figure in $OUT, and with --throughput the rows in $OUT/methods_throughput.txt and their optimized
+# HLO in $OUT/hlo.tar (few files: a call returns at most eight).
 #   bash benchmarks/table2_gpu.sh BUDGET_S [--throughput]   (under the call's limit: see paper_run.sh)
 set -uo pipefail
 budget=${1:?seconds this call may take}; throughput=${2:-}
@@ -28,4 +28,7 @@ left=$((budget - SECONDS))
 bash benchmarks/paper_run.sh "$run" "$left" "$OUT/run" --env maze2d_4way --seeds 10 \
   --sweep method=ours,r3l,lnt,reset_rl,oracle_rl --steps 500000 \
   --set eval_every=10000 --set checkpoint.every=100000000
+# Tables and curves are made again from the metrics wherever they land; the curriculum figure needs
+# the checkpoint, so it comes back.
 python3 -m arl_jax.plot "$run" --out /tmp/plots > /dev/null && cat /tmp/plots/table2.md
+cp /tmp/plots/curriculum_*.png "$OUT/" 2>/dev/null
