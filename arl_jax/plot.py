@@ -7,6 +7,9 @@ Makes, in ``--out`` (default: ``plots/`` beside the first run):
   per run, method and range.
 - ``table2.md``: the paper's Table II layout: methods as rows, AS, SR and MR of each task (env) as
   columns, mean ± std over seeds, with the step each is read at.
+- ``diagnostics.png``: what explains a curve: both SAC learners' Q values and entropies, the reset
+  reward, the discriminator's success probability where the reset phase ends, the share of trials
+  that succeed and the reset phase's length, over env steps, as ``curves.png``.
 - ``curriculum_<run>.png``: the discriminator's success probability over the maze at several points
   in training, with the allowed band [lambda1, lambda2] whitened (the paper's Fig. 4 and 5).
 """
@@ -34,6 +37,18 @@ CURVES = [
     ("eval/success_rate", "success rate (SR)", "fraction of {episodes} uniform starts per seed"),
     ("eval/avg_steps", "average episode steps (AS)", "env steps"),
     ("curriculum/manual_resets", "manual resets (MR)", "cumulative count"),
+]
+
+# (key, title): means since the last log row, so each point is the behaviour between two rows.
+DIAGNOSTICS = [
+    ("forward/q", "forward Q"),
+    ("forward/entropy", "forward policy entropy"),
+    ("reset/q", "reset Q"),
+    ("reset/entropy", "reset policy entropy"),
+    ("reset/reward", "reset reward (RND bonus)"),
+    ("curriculum/disc_prob", "C(s, a) where a reset phase ends"),
+    ("curriculum/trial_success", "share of trials that succeed"),
+    ("curriculum/reset_length", "reset phase length (steps)"),
 ]
 
 
@@ -88,15 +103,17 @@ def name_repeated_methods(run_dirs: list[Path], runs: list[tuple[dict, list[dict
             meta["run_name"] = run_dir.name
 
 
-def series(runs: list[tuple[dict, list[dict]]]) -> dict[str, dict[str, dict[int, list[float]]]]:
-    """label -> metric -> step -> values over seeds."""
+def series(
+    runs: list[tuple[dict, list[dict]]], keys: list[str]
+) -> dict[str, dict[str, dict[int, list[float]]]]:
+    """label -> metric -> step -> values over seeds (NaN, a metric that did not apply, left out)."""
     out: dict = collections.defaultdict(
         lambda: collections.defaultdict(lambda: collections.defaultdict(list))
     )
     for meta, rows in runs:
         for row in rows:
-            for key, _, _ in CURVES:
-                if row.get(key) is not None:
+            for key in keys:
+                if row.get(key) is not None and np.isfinite(float(row[key])):
                     out[label_of(meta, row)][key][row["step"]].append(float(row[key]))
     return out
 
@@ -106,29 +123,44 @@ def _thousands(value, _position) -> str:
 
 
 def plot_curves(runs, path: Path) -> None:
-    data = series(runs)
+    episodes = "/".join(map(str, sorted({meta["config"]["eval_episodes"] for meta, _ in runs})))
+    panels = [(key, title, unit.format(episodes=episodes)) for key, title, unit in CURVES]
+    axes = _plot_panels(runs, panels, path, columns=3)
+    axes[0].set_ylim(-0.02, 1.02)
+    plt.gcf().savefig(path, dpi=120)
+    plt.close()
+
+
+def plot_diagnostics(runs, path: Path) -> None:
+    _plot_panels(runs, [(key, title, "") for key, title in DIAGNOSTICS], path, columns=4)
+    plt.gcf().savefig(path, dpi=100)
+    plt.close()
+
+
+def _plot_panels(runs, panels: list[tuple[str, str, str]], path: Path, columns: int) -> list:
+    """One panel per (metric, title, y label), one line per label: mean and std over seeds."""
+    data = series(runs, [key for key, _, _ in panels])
     envs = sorted({meta["config"]["env"] for meta, _ in runs})
     seeds = sorted({meta["config"]["seeds"] for meta, _ in runs})
-    episodes = "/".join(map(str, sorted({meta["config"]["eval_episodes"] for meta, _ in runs})))
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    rows = -(-len(panels) // columns)
+    fig, grid = plt.subplots(rows, columns, figsize=(5 * columns, 4.2 * rows), squeeze=False)
+    axes = list(grid.flat)
     for label, metrics in sorted(data.items()):
-        for ax, (key, title, unit) in zip(axes, CURVES, strict=True):
+        for ax, (key, title, unit) in zip(axes, panels, strict=False):
             steps = sorted(metrics[key])
             mean = np.array([np.mean(metrics[key][s]) for s in steps])
             std = np.array([np.std(metrics[key][s]) for s in steps])
-            ax.plot(steps, mean, label=label)
+            ax.plot(steps, mean, label=label, marker="." if len(steps) < 30 else None)
             ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
             ax.set_title(title)
             ax.set_xlabel("env steps per seed")
             ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_thousands))
-            ax.set_ylabel(unit.format(episodes=episodes))
+            ax.set_ylabel(unit)
             ax.grid(alpha=0.3)
-    axes[0].set_ylim(-0.02, 1.02)
     axes[0].legend(loc="best", fontsize=8)
     fig.suptitle(f"{', '.join(envs)}: mean and std over {'/'.join(map(str, seeds))} seeds")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return axes
 
 
 def results_table(runs) -> list[dict]:
@@ -283,10 +315,17 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or args.runs[0].parent / "plots"
     out.mkdir(parents=True, exist_ok=True)
     plot_curves(runs, out / "curves.png")
+    plot_diagnostics(runs, out / "diagnostics.png")
     table = results_table(runs)
     write_table(table, out)
     (out / "table2.md").write_text(table2(table))
-    made = [out / "curves.png", out / "results.md", out / "results.csv", out / "table2.md"]
+    made = [
+        out / "curves.png",
+        out / "diagnostics.png",
+        out / "results.md",
+        out / "results.csv",
+        out / "table2.md",
+    ]
     for run_dir, (meta, _) in zip(args.runs, runs, strict=True):
         ranges, methods = ranges_of(meta), methods_of(meta)
         for group in banded_groups(meta):
