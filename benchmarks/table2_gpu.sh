@@ -5,7 +5,8 @@
 # first times the methods together against apart (benchmarks/throughput.py --methods; seven
 # compiles, about five minutes), then trains with what is left. Every call ends inside BUDGET_S
 # seconds and leaves the run's log, metrics (gzipped) and config in $OUT/run, the curriculum
-# figure in $OUT, and with --throughput the rows in $OUT/methods_throughput.txt and their optimized
+# figure in $OUT (the first call also the optimized HLO of the largest programs, train_hlo.tgz),
+# and with --throughput the rows in $OUT/methods_throughput.txt and their optimized
 # HLO in $OUT/hlo.tar (few files: a call returns at most eight).
 #   bash benchmarks/table2_gpu.sh BUDGET_S [--throughput]   (under the call's limit: see paper_run.sh)
 set -uo pipefail
@@ -23,6 +24,8 @@ if [ "$throughput" = --throughput ]; then
   tar cf "$OUT/hlo.tar" -C /tmp/hlo .
   grep -v '^{' "$OUT/methods_throughput.txt" | tail -n 12
 fi
+# The first call keeps XLA's optimized programs (the training chunk's kernels, for issue 17).
+[ -d /tmp/xla_dump ] || export XLA_FLAGS="--xla_dump_to=/tmp/xla_dump --xla_dump_hlo_as_text"
 left=$((budget - SECONDS))
 [ "$left" -gt 90 ] || { echo "no time left to train ($left s)"; exit 0; }
 bash benchmarks/paper_run.sh "$run" "$left" "$OUT/run" --env maze2d_4way --seeds 10 \
@@ -32,3 +35,6 @@ bash benchmarks/paper_run.sh "$run" "$left" "$OUT/run" --env maze2d_4way --seeds
 # the checkpoint, so it comes back.
 python3 -m arl_jax.plot "$run" --out /tmp/plots > /dev/null && cat /tmp/plots/table2.md
 cp /tmp/plots/curriculum_*.png "$OUT/" 2>/dev/null
+if [ -n "${XLA_FLAGS:-}" ]; then
+  ls -S /tmp/xla_dump/*after_optimizations.txt | head -n 3 | tar czf "$OUT/train_hlo.tgz" -T -
+fi
