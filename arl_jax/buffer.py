@@ -93,6 +93,7 @@ def relabel(
     return buf.replace(label=buf.label.at[slots].set(values))
 
 
+@jax.named_scope("sample_batch")
 def sample(buf: Buffer, key: jax.Array, batch_size: int) -> tuple[Transition, jax.Array]:
     """A uniform batch of filled slots, and their labels ``[B]``."""
     index = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buf.size, 1))

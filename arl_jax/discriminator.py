@@ -35,6 +35,7 @@ class Discriminator:
         """C(s, a) in [0, 1]."""
         return jax.nn.sigmoid(self.net.apply(state.params, obs, action))
 
+    @jax.named_scope("disc_update")
     def update(
         self,
         state: DiscriminatorState,

@@ -126,6 +126,25 @@ def kernels_by_kind(hlo_text: str) -> Counter[str]:
     """``kernel_launches`` split by what launches them: ``fusion:kLoop`` (and XLA's other fusion
     kinds; a custom fusion by its backend, such as ``fusion:__triton_gemm``), ``custom-call:TARGET``
     (a library call such as cuBLAS), else the instruction's name (``copy``, ``sort``...)."""
+    return _count_kernels(hlo_text, _kind)
+
+
+def kernels_by_scope(hlo_text: str, scopes: set[str]) -> Counter[str]:
+    """``kernel_launches`` split by the named scopes (``jax.named_scope``) of the ops they compute:
+    each kernel under the path of those of ``scopes`` that its op's name passes through, joined by
+    ``/`` (``update_learners/critic``), or ``(other)``. A fusion counts under its root op's name."""
+
+    def scope(_op: str, rest: str) -> str:
+        name = re.search(r'op_name="([^"]*)"', rest)
+        parts = [p for p in (name.group(1).split("/") if name else []) if p in scopes]
+        return "/".join(parts) or "(other)"
+
+    return _count_kernels(hlo_text, scope)
+
+
+def _count_kernels(hlo_text: str, key) -> Counter[str]:
+    """Kernels of the entry computation, each under ``key(op, rest of its line)`` (see
+    ``kernel_launches`` for what counts and how loops and branches do)."""
     computations: dict[str, list[tuple[str, str]]] = {}
     entry, current = None, None
     for line in hlo_text.splitlines():
@@ -149,7 +168,7 @@ def kernels_by_kind(hlo_text: str) -> Counter[str]:
             elif op == "call":
                 total.update(count(re.search(r"to_apply=%?([\w.\-]+)", rest).group(1)))
             elif op not in _NO_KERNEL:
-                total[_kind(op, rest)] += 1
+                total[key(op, rest)] += 1
         return total
 
     return count(entry) if entry else Counter()

@@ -88,6 +88,7 @@ class RND:
         reward = bonus if self.cfg.reward_scale == "raw" else bonus / stats.std()
         return reward, state.replace(bonus_stats=stats), bonus
 
+    @jax.named_scope("rnd_update")
     def update(self, state: RNDState, obs: jax.Array):
         """One Adam step of the predictor on a batch of visited states."""
 

@@ -105,31 +105,38 @@ class SAC:
             return jax.tree.map(lambda p, d: p - hp.learning_rate * d, params, direction), opt_state
 
         key_next, key_pi = jax.random.split(key)
+        with jax.named_scope("critic"):
+            mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
+            next_action, next_logp = sample_tanh_gaussian(mean, log_std, key_next)
+            next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
+            next_q = next_q - hp.entropy_backup * hp.alpha * next_logp
+            target = batch.reward + hp.discount * (1.0 - batch.terminal) * next_q
+            target = jax.lax.stop_gradient(target)
 
-        mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
-        next_action, next_logp = sample_tanh_gaussian(mean, log_std, key_next)
-        next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
-        next_q = next_q - hp.entropy_backup * hp.alpha * next_logp
-        target = batch.reward + hp.discount * (1.0 - batch.terminal) * next_q
-        target = jax.lax.stop_gradient(target)
+            def critic_loss_fn(params):
+                q = self.critic.apply(params, batch.obs, batch.action)  # [2, B]
+                return 0.5 * jnp.mean(jnp.sum((q - target) ** 2, axis=0)), q
 
-        def critic_loss_fn(params):
-            q = self.critic.apply(params, batch.obs, batch.action)  # [2, B]
-            return 0.5 * jnp.mean(jnp.sum((q - target) ** 2, axis=0)), q
+            (critic_loss, q), critic_grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(
+                state.critic_params
+            )
+            critic_params, critic_opt_state = step(state.critic_params, critic_grads, state.critic_opt_state)
 
-        (critic_loss, q), critic_grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(state.critic_params)
-        critic_params, critic_opt_state = step(state.critic_params, critic_grads, state.critic_opt_state)
+        with jax.named_scope("actor"):
 
-        def actor_loss_fn(params):
-            mean, log_std = self.actor.apply(params, batch.obs)
-            action, logp = sample_tanh_gaussian(mean, log_std, key_pi)
-            q_pi = self.q_value(critic_params, batch.obs, action)
-            return jnp.mean(hp.alpha * logp - q_pi), logp
+            def actor_loss_fn(params):
+                mean, log_std = self.actor.apply(params, batch.obs)
+                action, logp = sample_tanh_gaussian(mean, log_std, key_pi)
+                q_pi = self.q_value(critic_params, batch.obs, action)
+                return jnp.mean(hp.alpha * logp - q_pi), logp
 
-        (actor_loss, logp), actor_grads = jax.value_and_grad(actor_loss_fn, has_aux=True)(state.actor_params)
-        actor_params, actor_opt_state = step(state.actor_params, actor_grads, state.actor_opt_state)
+            (actor_loss, logp), actor_grads = jax.value_and_grad(actor_loss_fn, has_aux=True)(
+                state.actor_params
+            )
+            actor_params, actor_opt_state = step(state.actor_params, actor_grads, state.actor_opt_state)
 
-        target_critic_params = optax.incremental_update(critic_params, state.target_critic_params, hp.tau)
+        with jax.named_scope("target"):
+            target_critic_params = optax.incremental_update(critic_params, state.target_critic_params, hp.tau)
         new_state = SACState(
             actor_params=actor_params,
             critic_params=critic_params,

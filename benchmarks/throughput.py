@@ -26,8 +26,16 @@ import time
 import jax
 
 from arl_jax import config as config_lib
-from arl_jax.host import check_memory, compile_and_time, kernels_by_kind, median, reduce_chunk, versions
-from arl_jax.trainer import Trainer
+from arl_jax.host import (
+    check_memory,
+    compile_and_time,
+    kernels_by_kind,
+    kernels_by_scope,
+    median,
+    reduce_chunk,
+    versions,
+)
+from arl_jax.trainer import STEP_SCOPES, Trainer
 
 
 def measure(
@@ -76,6 +84,9 @@ def measure(
         # From the compiled program, so every change shows what it removed (host.kernels_by_kind).
         "kernels_per_step": sum(kinds.values()) / cfg.chunk_steps,
         "kernels_per_step_by_kind": {k: v / cfg.chunk_steps for k, v in kinds.most_common()},
+        "kernels_per_step_by_scope": {
+            k: v / cfg.chunk_steps for k, v in kernels_by_scope(hlo, STEP_SCOPES).most_common()
+        },
         "turns_seed_steps_per_s": [seeds * cfg.chunk_steps / t for t in chunk_times],
         **memory,
     }
@@ -228,6 +239,7 @@ def compare_methods(args) -> int:
                 f"  {r['kernels_per_step']:,.0f} kernels/step  compile {r['compile_s']:.1f} s"
             )
             print(f"  {'':<40} {_kinds_line(r['kernels_per_step_by_kind'])}")
+            print(f"  {'':<40} {_kinds_line(r['kernels_per_step_by_scope'], top=8)}")
     print(
         f"\n{'seeds/method':>12} {'apart':>10} {'together':>10} {'ratio':>6} {'axis cost':>9}"
         f"   ({device.device_kind})"
@@ -328,6 +340,7 @@ def main(argv=None) -> int:
             )
         print(line)
         print(f"{'':>6} kernels per step: {_kinds_line(r['kernels_per_step_by_kind'])}")
+        print(f"{'':>6} by stage: {_kinds_line(r['kernels_per_step_by_scope'], top=8)}")
     return 0
 
 

@@ -3,7 +3,7 @@
 import jax
 import jax.numpy as jnp
 
-from arl_jax.host import kernel_launches, kernels_by_kind
+from arl_jax.host import kernel_launches, kernels_by_kind, kernels_by_scope
 
 
 def _compiled(steps):
@@ -27,3 +27,22 @@ def test_kinds_add_up_to_the_launches_and_name_what_launches_them():
     assert sum(kinds.values()) == kernel_launches(hlo)
     assert kinds["sort"] == 30  # one sort per trip, never fused
     assert any(k.startswith("fusion:") for k in kinds)
+
+
+def test_scopes_name_the_stage_that_launched_each_kernel():
+    def body(x, _):
+        with jax.named_scope("first"):
+            y = jnp.sin(x) @ x
+        with jax.named_scope("second"):
+            return jnp.sort(y), None
+
+    hlo = (
+        jax.jit(lambda x: jax.lax.scan(body, x, None, length=30)[0])
+        .lower(jnp.ones((8, 8)))
+        .compile()
+        .as_text()
+    )
+    scopes = kernels_by_scope(hlo, {"first", "second"})
+    assert sum(scopes.values()) == kernel_launches(hlo)
+    assert scopes["second"] >= 30  # the sorts, one per trip
+    assert scopes["first"] >= 30  # the matmuls
