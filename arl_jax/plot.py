@@ -9,7 +9,8 @@ Makes, in ``--out`` (default: ``plots/`` beside the first run):
   columns, mean ± std over seeds, with the step each is read at.
 - ``diagnostics.png``: what explains a curve: both SAC learners' Q values and entropies, the reset
   reward, the discriminator's success probability where the reset phase ends, the share of trials
-  that succeed and the reset phase's length, over env steps, as ``curves.png``.
+  that succeed and the reset phase's length, over env steps, as ``curves.png``; and
+  ``diagnostics.md``, the same means (with SR and MR) at a few steps, one table per label.
 - ``curriculum_<run>.png``: the discriminator's success probability over the maze at several points
   in training, with the allowed band [lambda1, lambda2] whitened (the paper's Fig. 4 and 5).
 """
@@ -161,6 +162,24 @@ def _plot_panels(runs, panels: list[tuple[str, str, str]], path: Path, columns: 
     fig.suptitle(f"{', '.join(envs)}: mean and std over {'/'.join(map(str, seeds))} seeds")
     fig.tight_layout()
     return axes
+
+
+def diagnostics_table(runs, points: int = 6) -> str:
+    """Per label, the mean over seeds of SR, MR and the diagnostics at ``points`` evenly spaced
+    log steps (the first and the last among them)."""
+    keys = ["eval/success_rate", "curriculum/manual_resets"] + [key for key, _ in DIAGNOSTICS]
+    data = series(runs, keys)
+    header = "| step | SR | MR | " + " | ".join(title for _, title in DIAGNOSTICS) + " |"
+    out = []
+    for label, metrics in sorted(data.items()):
+        steps = sorted(set().union(*(metrics[k] for k in keys)))
+        picked = sorted({steps[round(i)] for i in np.linspace(0, len(steps) - 1, min(points, len(steps)))})
+        out += [f"### {label}", "", header, "| --- " * (len(keys) + 1) + "|"]
+        for step in picked:
+            cells = [f"{np.mean(metrics[k][step]):.3g}" if metrics[k].get(step) else "-" for k in keys]
+            out.append(f"| {step:,} | " + " | ".join(cells) + " |")
+        out.append("")
+    return "\n".join(out)
 
 
 def results_table(runs) -> list[dict]:
@@ -316,12 +335,14 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     plot_curves(runs, out / "curves.png")
     plot_diagnostics(runs, out / "diagnostics.png")
+    (out / "diagnostics.md").write_text(diagnostics_table(runs))
     table = results_table(runs)
     write_table(table, out)
     (out / "table2.md").write_text(table2(table))
     made = [
         out / "curves.png",
         out / "diagnostics.png",
+        out / "diagnostics.md",
         out / "results.md",
         out / "results.csv",
         out / "table2.md",

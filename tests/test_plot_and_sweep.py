@@ -50,13 +50,23 @@ def test_a_sweep_trains_every_method_and_range_side_by_side(swept_run):
 def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
     assert plot.main([str(swept_run), "--out", str(tmp_path)]) == 0
     figure = f"curriculum_{swept_run.name}_ours_0.3-0.7.png"
-    for name in ("curves.png", "diagnostics.png", "results.md", "results.csv", "table2.md", figure):
+    for name in (
+        "curves.png",
+        "diagnostics.png",
+        "diagnostics.md",
+        "results.md",
+        "results.csv",
+        "table2.md",
+        figure,
+    ):
         assert (tmp_path / name).stat().st_size > 1000 or name.endswith((".md", ".csv"))
     # The diagnostics read each learner's metrics where it learned: every label has reset Q values.
     runs = [plot.load_run(swept_run)]
     data = plot.series(runs, [key for key, _ in plot.DIAGNOSTICS])
     assert set(data) == {"ours [none]", "ours [0.3/0.7]", "r3l"}
     assert all(data[label]["reset/q"] for label in data)
+    diagnostics = (tmp_path / "diagnostics.md").read_text()
+    assert "### ours [0.3/0.7]" in diagnostics and "### r3l" in diagnostics and "\n| 400 | " in diagnostics
     # One curriculum figure per group whose reset phase reads a band: not ours' "none", not r3l.
     assert [p.name for p in tmp_path.glob("curriculum_*.png")] == [figure]
     table = (tmp_path / "results.md").read_text()
