@@ -6,7 +6,8 @@ Makes, in ``--out`` (default: ``plots/`` beside the first run):
 - ``results.md`` and ``results.csv``: final AS, SR and MR as mean and standard deviation, one row
   per run, method and range.
 - ``table2.md``: the paper's Table II layout: methods as rows, AS, SR and MR of each task (env) as
-  columns, mean ± std over seeds, with the step each is read at.
+  columns, mean ± std over seeds, with the step each is read at and, for the paper's four
+  navigation tasks, the paper's own AS / SR / MR beside them.
 - ``diagnostics.png``: what explains a curve: both SAC learners' Q values and entropies, the reset
   reward, the discriminator's success probability where the reset phase ends, the share of trials
   that succeed and the reset phase's length, over env steps, as ``curves.png``; and
@@ -234,6 +235,41 @@ def banded_groups(meta: dict) -> list[int]:
 
 TABLE2_ORDER = ("reset_rl", "oracle_rl", "lnt", "r3l", "ours")  # the paper's rows, top to bottom
 
+# The paper's Table II (Lee & Seo): (AS, SR, MR) per env and method, printed beside a run's own
+# numbers for comparison. The paper reads them at the end of training (its MR for ResetRL and
+# OracleRL, one manual reset per episode, gives the episodes it trained: 6,000 on 1way, 10,000 on
+# 2way and 4way, 5,000 on the ant maze).
+PAPER_TABLE2 = {
+    "maze2d_1way": {
+        "reset_rl": (113.3, 0.98, 6000.0),
+        "oracle_rl": (81.5, 1.00, 6000.0),
+        "lnt": (86.6, 0.99, 1887.6),
+        "r3l": (121.9, 0.91, 1410.6),
+        "ours": (82.4, 0.99, 593.0),
+    },
+    "maze2d_2way": {
+        "reset_rl": (71.5, 0.99, 10000.0),
+        "oracle_rl": (41.2, 1.00, 10000.0),
+        "lnt": (80.1, 0.97, 63.5),
+        "r3l": (48.9, 0.98, 810.3),
+        "ours": (46.4, 0.98, 642.7),
+    },
+    "maze2d_4way": {
+        "reset_rl": (175.9, 0.53, 10000.0),
+        "oracle_rl": (30.9, 1.00, 10000.0),
+        "lnt": (180.0, 0.52, 195.8),
+        "r3l": (31.8, 1.00, 715.7),
+        "ours": (32.1, 1.00, 605.7),
+    },
+    "antmaze_4way": {
+        "reset_rl": (1417.7, 0.48, 5000.0),
+        "oracle_rl": (198.3, 0.95, 5000.0),
+        "lnt": (2032.8, 0.17, 976.9),
+        "r3l": (801.5, 0.72, 541.7),
+        "ours": (368.0, 0.89, 499.1),
+    },
+}
+
 
 def _table2_rank(label: str) -> tuple[int, str]:
     base = label.split(" ")[0]
@@ -242,25 +278,35 @@ def _table2_rank(label: str) -> tuple[int, str]:
 
 def table2(table: list[dict]) -> str:
     """The paper's Table II layout from :func:`results_table`'s entries: one row per method (in the
-    paper's order), AS, SR and MR of each env, and the step they are read at."""
+    paper's order), AS, SR and MR of each env, the step they are read at, and for the paper's envs
+    the paper's own AS / SR / MR beside them."""
     env_names = sorted({t["env"] for t in table})
     methods = sorted({t["method"] for t in table}, key=_table2_rank)
     cells = {(t["method"], t["env"]): t for t in table}
-    header = "| method | " + " | ".join(f"{e} AS | {e} SR | {e} MR | {e} step" for e in env_names) + " |"
-    lines = [header, "| --- |" + " --- | --- | --- | --- |" * len(env_names)]
+    columns = [
+        f"{e} AS | {e} SR | {e} MR | {e} step"
+        + (f" | {e} Table II AS / SR / MR" if e in PAPER_TABLE2 else "")
+        for e in env_names
+    ]
+    header = "| method | " + " | ".join(columns) + " |"
+    widths = sum(5 if e in PAPER_TABLE2 else 4 for e in env_names)
+    lines = [header, "| --- |" + " --- |" * widths]
     for method in methods:
         row = [method]
         for env in env_names:
             t = cells.get((method, env))
             if t is None:
                 row += ["-"] * 4
-                continue
-            row += [
-                _mean_std(t, "AS", 1),
-                _mean_std(t, "SR", 2),
-                _mean_std(t, "MR", 0),
-                f"{t['steps']:,} ({t['seeds']} seed{'s' if t['seeds'] != 1 else ''})",
-            ]
+            else:
+                row += [
+                    _mean_std(t, "AS", 1),
+                    _mean_std(t, "SR", 2),
+                    _mean_std(t, "MR", 0),
+                    f"{t['steps']:,} ({t['seeds']} seed{'s' if t['seeds'] != 1 else ''})",
+                ]
+            if env in PAPER_TABLE2:
+                paper = PAPER_TABLE2[env].get(method.split(" ")[0])
+                row.append("-" if paper is None else f"{paper[0]:.1f} / {paper[1]:.2f} / {paper[2]:.1f}")
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 

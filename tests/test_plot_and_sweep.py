@@ -73,9 +73,14 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
     assert "ours [none]" in table and "ours [0.3/0.7]" in table and "| r3l |" in table and "± " in table
     # Table II's layout: a row per method, AS, SR, MR and the step per task.
     lines = (tmp_path / "table2.md").read_text().splitlines()
-    assert lines[0] == "| method | maze2d_1way AS | maze2d_1way SR | maze2d_1way MR | maze2d_1way step |"
+    assert lines[0] == (
+        "| method | maze2d_1way AS | maze2d_1way SR | maze2d_1way MR | maze2d_1way step "
+        "| maze2d_1way Table II AS / SR / MR |"
+    )
     assert [line.split(" | ")[0] for line in lines[2:]] == ["| r3l", "| ours [0.3/0.7]", "| ours [none]"]
-    assert all(line.endswith("| 400 (2 seeds) |") for line in lines[2:])
+    assert all("| 400 (2 seeds) |" in line for line in lines[2:])
+    # Beside each method, the paper's own numbers for it on that task.
+    assert lines[2].endswith("| 121.9 / 0.91 / 1410.6 |") and lines[3].endswith("| 82.4 / 0.99 / 593.0 |")
 
 
 def test_runs_of_one_method_keep_their_own_labels(tmp_path, capsys):
