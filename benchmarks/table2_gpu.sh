@@ -9,6 +9,8 @@
 # and with --throughput the rows in $OUT/methods_throughput.txt and their optimized
 # HLO in $OUT/hlo.tar (few files: a call returns at most eight).
 #   bash benchmarks/table2_gpu.sh BUDGET_S [--throughput]   (under the call's limit: see paper_run.sh)
+# BUDGET_S about 90 s under the call's limit (510 for 600): the stop saves 50 seeds' buffers (about
+# 2.6 GB), evaluates and plots after the budget; on the CPU the stop alone took 19 s.
 set -uo pipefail
 budget=${1:?seconds this call may take}; throughput=${2:-}
 run=/tmp/arl_runs/table2_maze2d_4way
