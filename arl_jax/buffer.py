@@ -11,6 +11,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from arl_jax.sac import Transition
+from arl_jax.scopes import step_scope
 
 UNLABELLED = -1.0
 
@@ -93,7 +94,7 @@ def relabel(
     return buf.replace(label=buf.label.at[slots].set(values))
 
 
-@jax.named_scope("sample_batch")
+@step_scope("sample_batch")
 def sample(buf: Buffer, key: jax.Array, batch_size: int) -> tuple[Transition, jax.Array]:
     """A uniform batch of filled slots, and their labels ``[B]``."""
     index = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buf.size, 1))

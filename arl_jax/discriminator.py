@@ -9,6 +9,7 @@ from flax import struct
 
 from arl_jax.config import DiscriminatorConfig
 from arl_jax.networks import StateActionScore
+from arl_jax.scopes import step_scope
 
 
 @struct.dataclass
@@ -35,7 +36,7 @@ class Discriminator:
         """C(s, a) in [0, 1]."""
         return jax.nn.sigmoid(self.net.apply(state.params, obs, action))
 
-    @jax.named_scope("disc_update")
+    @step_scope("disc_update")
     def update(
         self,
         state: DiscriminatorState,

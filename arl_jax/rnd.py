@@ -9,6 +9,7 @@ from flax import struct
 
 from arl_jax.config import RNDConfig
 from arl_jax.networks import MLP
+from arl_jax.scopes import step_scope
 from arl_jax.trees import select_tree
 
 
@@ -88,7 +89,7 @@ class RND:
         reward = bonus if self.cfg.reward_scale == "raw" else bonus / stats.std()
         return reward, state.replace(bonus_stats=stats), bonus
 
-    @jax.named_scope("rnd_update")
+    @step_scope("rnd_update")
     def update(self, state: RNDState, obs: jax.Array):
         """One Adam step of the predictor on a batch of visited states."""
 

@@ -9,6 +9,7 @@ from flax import struct
 
 from arl_jax.config import SACConfig
 from arl_jax.networks import Actor, TwinCritic, sample_tanh_gaussian
+from arl_jax.scopes import step_scope
 
 
 @struct.dataclass
@@ -105,7 +106,7 @@ class SAC:
             return jax.tree.map(lambda p, d: p - hp.learning_rate * d, params, direction), opt_state
 
         key_next, key_pi = jax.random.split(key)
-        with jax.named_scope("critic"):
+        with step_scope("critic"):
             mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
             next_action, next_logp = sample_tanh_gaussian(mean, log_std, key_next)
             next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
@@ -122,7 +123,7 @@ class SAC:
             )
             critic_params, critic_opt_state = step(state.critic_params, critic_grads, state.critic_opt_state)
 
-        with jax.named_scope("actor"):
+        with step_scope("actor"):
 
             def actor_loss_fn(params):
                 mean, log_std = self.actor.apply(params, batch.obs)
@@ -135,7 +136,7 @@ class SAC:
             )
             actor_params, actor_opt_state = step(state.actor_params, actor_grads, state.actor_opt_state)
 
-        with jax.named_scope("target"):
+        with step_scope("target"):
             target_critic_params = optax.incremental_update(critic_params, state.target_critic_params, hp.tau)
         new_state = SACState(
             actor_params=actor_params,

@@ -3,8 +3,9 @@
 Everything a seed owns lives in one :class:`TrainState`. :meth:`Trainer.step`
 is one env step of Algorithm 1 for one seed as a pure function, composed of
 the named steps below in the algorithm's order; :meth:`Trainer.chunk` scans it
-and is vmapped over seeds and jitted once. Each step is a named scope, so the
-compiled program says which step launched each kernel (``host.kernels_by_scope``).
+and is vmapped over seeds and jitted once. Each step is a named scope
+(``scopes.step_scope``), so the compiled program says which step launched each
+kernel (``host.kernels_by_scope``).
 """
 
 from __future__ import annotations
@@ -21,32 +22,11 @@ from arl_jax.discriminator import Discriminator, DiscriminatorState
 from arl_jax.rnd import RND, RNDState
 from arl_jax.rollout import evaluate_policy
 from arl_jax.sac import SAC, SACState, Transition
+from arl_jax.scopes import step_scope
 from arl_jax.sharding import seed_sharding
 from arl_jax.trees import select_tree
 
-__all__ = ["FORWARD", "RESET", "STEP_SCOPES", "Counters", "TrainState", "Trainer"]
-
-# The named scopes of one training step: its stages (the Trainer methods below), and within the
-# learners' update the SAC critic, actor and target updates, RND's and the discriminator's updates
-# and the batch sampling.
-STEP_SCOPES = frozenset(
-    {
-        "choose_actions",
-        "decide_phase",
-        "step_env",
-        "write_buffers",
-        "end_trial",
-        "apply_resets",
-        "update_learners",
-        "step_metrics",
-        "critic",
-        "actor",
-        "target",
-        "rnd_update",
-        "disc_update",
-        "sample_batch",
-    }
-)
+__all__ = ["FORWARD", "RESET", "Counters", "TrainState", "Trainer"]
 
 
 @struct.dataclass
@@ -280,7 +260,7 @@ class Trainer:
         new_state = learned.replace(env=env_state, curriculum=curriculum, counters=counters, key=keys.carry)
         return new_state, {**learner_metrics, **self.step_metrics(phase, moved, written, trial)}
 
-    @jax.named_scope("choose_actions")
+    @step_scope("choose_actions")
     def choose_actions(self, state: TrainState, keys: StepKeys) -> Actions:
         """Both policies' actions at s (Algorithm 1's a ~ pi_r and a ~ pi_f); uniform during the warm-up."""
         obs = state.env.obs
@@ -294,7 +274,7 @@ class Trainer:
             warm=warm,
         )
 
-    @jax.named_scope("decide_phase")
+    @step_scope("decide_phase")
     def decide_phase(self, state: TrainState, actions: Actions) -> Phase:
         """The rule's answer before acting: a reset phase may hand over (for ours, lambda1 <= C(s, a)
         <= lambda2 or T_reset steps), a running trial may abort (LNT)."""
@@ -331,7 +311,7 @@ class Trainer:
             limits=limits,
         )
 
-    @jax.named_scope("step_env")
+    @step_scope("step_env")
     def step_env(self, state: TrainState, phase: Phase) -> Moved:
         next_env = self.env.step(state.env, phase.action)
         finite = self.env.is_finite(next_env)
@@ -343,7 +323,7 @@ class Trainer:
             back_home=self.env.in_initial_region(next_env),
         )
 
-    @jax.named_scope("write_buffers")
+    @step_scope("write_buffers")
     def write_buffers(self, state: TrainState, actions: Actions, phase: Phase, moved: Moved) -> Written:
         """Each phase writes its own buffer (nothing non-finite is stored): the forward one with the
         task reward 1(s' in G), the reset one with the method's reset reward (RND for ours)."""
@@ -378,7 +358,7 @@ class Trainer:
             wrote_reset=wrote_reset,
         )
 
-    @jax.named_scope("end_trial")
+    @step_scope("end_trial")
     def end_trial(
         self, state: TrainState, phase: Phase, moved: Moved, written: Written
     ) -> tuple[TrialEnd, Written]:
@@ -396,7 +376,7 @@ class Trainer:
         )
         return TrialEnd(length=length, ends=ends, outcome=outcome), written.replace(forward_buffer=relabeled)
 
-    @jax.named_scope("apply_resets")
+    @step_scope("apply_resets")
     def apply_resets(
         self, state: TrainState, keys: StepKeys, phase: Phase, moved: Moved, written: Written, trial: TrialEnd
     ) -> tuple[envs.EnvState, Curriculum, Counters]:
@@ -434,7 +414,7 @@ class Trainer:
         )
         return env_state, curriculum, counters
 
-    @jax.named_scope("update_learners")
+    @step_scope("update_learners")
     def update_learners(
         self, state: TrainState, keys: StepKeys, actions: Actions, phase: Phase, written: Written
     ) -> tuple[TrainState, dict]:
@@ -496,7 +476,7 @@ class Trainer:
         reset = self.reset_sac.update(state.reset, reset_batch, keys.reset_update, reset_hyper)
         return forward, reset
 
-    @jax.named_scope("step_metrics")
+    @step_scope("step_metrics")
     def step_metrics(self, phase: Phase, moved: Moved, written: Written, trial: TrialEnd) -> dict:
         """The step's curriculum, reward and env metrics (NaN where they do not apply)."""
         nan = jnp.float32(jnp.nan)

@@ -26,6 +26,7 @@ import time
 import jax
 
 from arl_jax import config as config_lib
+from arl_jax import scopes
 from arl_jax.host import (
     check_memory,
     compile_and_time,
@@ -35,7 +36,7 @@ from arl_jax.host import (
     reduce_chunk,
     versions,
 )
-from arl_jax.trainer import STEP_SCOPES, Trainer
+from arl_jax.trainer import Trainer
 
 
 def measure(
@@ -85,7 +86,7 @@ def measure(
         "kernels_per_step": sum(kinds.values()) / cfg.chunk_steps,
         "kernels_per_step_by_kind": {k: v / cfg.chunk_steps for k, v in kinds.most_common()},
         "kernels_per_step_by_scope": {
-            k: v / cfg.chunk_steps for k, v in kernels_by_scope(hlo, STEP_SCOPES).most_common()
+            k: v / cfg.chunk_steps for k, v in kernels_by_scope(hlo, scopes.NAMES).most_common()
         },
         "turns_seed_steps_per_s": [seeds * cfg.chunk_steps / t for t in chunk_times],
         **memory,

@@ -46,3 +46,10 @@ def test_scopes_name_the_stage_that_launched_each_kernel():
     assert sum(scopes.values()) == kernel_launches(hlo)
     assert scopes["second"] >= 30  # the sorts, one per trip
     assert scopes["first"] >= 30  # the matmuls
+
+
+def test_the_step_names_its_stages_and_updates():
+    import arl_jax.trainer  # noqa: F401  (defining the step's functions records their scopes)
+    from arl_jax import scopes
+
+    assert {"choose_actions", "step_env", "update_learners", "sample_batch", "rnd_update"} <= scopes.NAMES
