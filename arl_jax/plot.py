@@ -127,19 +127,19 @@ def _thousands(value, _position) -> str:
 def plot_curves(runs, path: Path) -> None:
     episodes = "/".join(map(str, sorted({meta["config"]["eval_episodes"] for meta, _ in runs})))
     panels = [(key, title, unit.format(episodes=episodes)) for key, title, unit in CURVES]
-    axes = _plot_panels(runs, panels, path, columns=3)
+    fig, axes = _plot_panels(runs, panels, columns=3)
     axes[0].set_ylim(-0.02, 1.02)
-    plt.gcf().savefig(path, dpi=120)
-    plt.close()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def plot_diagnostics(runs, path: Path) -> None:
-    _plot_panels(runs, [(key, title, "") for key, title in DIAGNOSTICS], path, columns=4)
-    plt.gcf().savefig(path, dpi=100)
-    plt.close()
+    fig, _ = _plot_panels(runs, [(key, title, "") for key, title in DIAGNOSTICS], columns=4)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
-def _plot_panels(runs, panels: list[tuple[str, str, str]], path: Path, columns: int) -> list:
+def _plot_panels(runs, panels: list[tuple[str, str, str]], columns: int) -> tuple:
     """One panel per (metric, title, y label), one line per label: mean and std over seeds."""
     data = series(runs, [key for key, _, _ in panels])
     envs = sorted({meta["config"]["env"] for meta, _ in runs})
@@ -162,7 +162,7 @@ def _plot_panels(runs, panels: list[tuple[str, str, str]], path: Path, columns: 
     axes[0].legend(loc="best", fontsize=8)
     fig.suptitle(f"{', '.join(envs)}: mean and std over {'/'.join(map(str, seeds))} seeds")
     fig.tight_layout()
-    return axes
+    return fig, axes
 
 
 def diagnostics_table(runs, points: int = 6) -> str:

@@ -78,7 +78,7 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
         "| maze2d_1way Table II AS / SR / MR |"
     )
     assert [line.split(" | ")[0] for line in lines[2:]] == ["| r3l", "| ours [0.3/0.7]", "| ours [none]"]
-    assert all("| 400 (2 seeds) |" in line for line in lines[2:])
+    assert all(line.split(" | ")[-2] == "400 (2 seeds)" for line in lines[2:])
     # Beside each method, the paper's own numbers for it on that task.
     assert lines[2].endswith("| 121.9 / 0.91 / 1410.6 |") and lines[3].endswith("| 82.4 / 0.99 / 593.0 |")
 
