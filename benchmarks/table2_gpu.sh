@@ -27,7 +27,7 @@ if [ "$throughput" = --throughput ]; then
   grep -v '^{' "$OUT/methods_throughput.txt" | tail -n 12
 fi
 # The first call keeps XLA's optimized programs (the training chunk's kernels, for issue 17).
-[ -d /tmp/xla_dump ] || export XLA_FLAGS="--xla_dump_to=/tmp/xla_dump --xla_dump_hlo_as_text"
+dump_hlo=; [ -d /tmp/xla_dump ] || { dump_hlo=1; export XLA_FLAGS="--xla_dump_to=/tmp/xla_dump --xla_dump_hlo_as_text"; }
 left=$((budget - SECONDS))
 [ "$left" -gt 90 ] || { echo "no time left to train ($left s)"; exit 0; }
 bash benchmarks/paper_run.sh "$run" "$left" "$OUT/run" --env maze2d_4way --seeds 10 \
@@ -37,6 +37,6 @@ bash benchmarks/paper_run.sh "$run" "$left" "$OUT/run" --env maze2d_4way --seeds
 # the checkpoint, so it comes back.
 python3 -m arl_jax.plot "$run" --out /tmp/plots > /dev/null && cat /tmp/plots/table2.md
 cp /tmp/plots/curriculum_*.png "$OUT/" 2>/dev/null
-if [ -n "${XLA_FLAGS:-}" ]; then
+if [ -n "$dump_hlo" ]; then
   ls -S /tmp/xla_dump/*after_optimizations.txt | head -n 3 | tar czf "$OUT/train_hlo.tgz" -T -
 fi
