@@ -499,8 +499,17 @@ class Trainer:
         }
 
     def chunk(self, state: TrainState) -> tuple[TrainState, dict]:
-        """``cfg.chunk_steps`` steps of one seed; metrics stacked ``[chunk_steps]``."""
-        return jax.lax.scan(lambda s, _: self.step(s), state, None, length=self.cfg.chunk_steps)
+        """``cfg.chunk_steps`` steps of one seed; metrics (float32) stacked ``[chunk_steps]``."""
+        names: list[str] = []
+
+        def body(s, _):
+            s, metrics = self.step(s)
+            names[:] = metrics
+            # One row per step: the scan writes each output with its own kernel, one per metric.
+            return s, jnp.stack([metrics[k].astype(jnp.float32) for k in names])
+
+        state, rows = jax.lax.scan(body, state, None, length=self.cfg.chunk_steps)
+        return state, {k: rows[:, i] for i, k in enumerate(names)}
 
     def evaluate(self, state: TrainState, key: jax.Array, episodes: int | None = None) -> dict:
         """AS and SR of one seed's deterministic forward policy over ``episodes`` (default

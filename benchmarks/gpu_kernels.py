@@ -1,0 +1,119 @@
+"""Kernels per training step on a GPU that is not here: the training chunk compiled for a described
+card (XLA's deviceless compile), then counted by kind and by the step's stage.
+
+A GPU's step at 10 seeds is bound by how many kernels it launches (benchmarks/RESULTS.md), so
+the count says what a change removed before any device time is spent on timing it. The count
+comes from the same compiler passes a real card runs; only the autotuner's choices (tile sizes,
+which gemm backend) cannot be made without the card, so a gemm may be a different kind of kernel
+on the card, but not a different number.
+
+Needs jax's CUDA plugin (`pip install "jax[cuda12]==<the device's jax>"`), not a GPU:
+
+    JAX_PLATFORMS=cpu JAX_SKIP_CUDA_CONSTRAINTS_CHECK=1 \\
+        python benchmarks/gpu_kernels.py --env maze2d_1way --seeds 10 [--set KEY=VALUE] [--hlo F]
+
+The card is described by an XLA target config (``--target``, default ``h100_sxm.txtpb`` beside
+this file: an NVIDIA H100 80GB HBM3 as XLA's own GPU specs describe it). Prints one JSON row and
+the kernels per step by kind and by stage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+import os
+import sys
+
+import jax
+
+from arl_jax import config as config_lib
+from arl_jax import scopes
+from arl_jax.host import kernels_by_kind, kernels_by_scope, reduce_chunk
+from arl_jax.trainer import Trainer
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def target_device(target_config: str) -> jax.Device:
+    """A compile-only CUDA device described by ``target_config`` (XLA TargetConfig text)."""
+    from jax.experimental import topologies
+
+    try:
+        topology = topologies.get_topology_desc(platform="cuda", topology="1x1x1", target_config=target_config)
+    except (NotImplementedError, RuntimeError) as e:
+        raise SystemExit(
+            "no CUDA plugin to compile with: install jax[cuda12] at the device's jax version and run with"
+            f" JAX_PLATFORMS=cpu JAX_SKIP_CUDA_CONSTRAINTS_CHECK=1 ({type(e).__name__}: {e})"
+        ) from e
+    return topology.devices[0]
+
+
+def compile_chunk(cfg: config_lib.Config, device: jax.Device) -> str:
+    """Optimized HLO of the jitted, vmapped training chunk (as the runner and throughput.py build
+    it) for ``device``, from the state's shapes only (nothing is allocated)."""
+    trainer = Trainer(cfg)
+    shapes = jax.eval_shape(
+        jax.vmap(trainer.init), trainer.seed_keys(), *trainer.seed_lambdas(), trainer.seed_methods()
+    )
+    sharding = jax.sharding.SingleDeviceSharding(device)
+    state = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), shapes)
+
+    def run(s):
+        s, metrics = jax.vmap(trainer.chunk)(s)
+        return s, reduce_chunk(metrics)
+
+    return jax.jit(run, donate_argnums=0).lower(state).compile().as_text()
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="maze2d_1way")
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--chunk", type=int, default=100, help="steps per compiled chunk")
+    p.add_argument("--capacity", type=int, default=100_000, help="buffer capacity per seed and role")
+    p.add_argument("--config", help="config file or name in configs/ (default: the paper's sizes)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--target", default=os.path.join(HERE, "h100_sxm.txtpb"), help="XLA target config")
+    p.add_argument("--hlo", help="also write the optimized HLO here (gzipped text)")
+    args = p.parse_args(argv)
+
+    cfg = config_lib.load(
+        args.config,
+        args.set,
+        env=args.env,
+        seeds=args.seeds,
+        chunk_steps=args.chunk,
+        eval_every=args.chunk,
+        steps=max(args.capacity, args.chunk),
+        warmup_steps=0,
+        buffer={"capacity": args.capacity},
+    )
+    with open(args.target) as f:
+        device = target_device(f.read())
+    hlo = compile_chunk(cfg, device)
+    if args.hlo:
+        with gzip.open(args.hlo, "wt") as f:
+            f.write(hlo)
+    kinds = kernels_by_kind(hlo)
+    stages = kernels_by_scope(hlo, scopes.NAMES)
+    row = {
+        "benchmark": "gpu_kernels",
+        "env": args.env,
+        "seeds": args.seeds,
+        "target": device.device_kind,
+        "jax": jax.__version__,
+        "overrides": args.set,
+        "kernels_per_step": sum(kinds.values()) / args.chunk,
+        "kernels_per_step_by_kind": {k: v / args.chunk for k, v in kinds.most_common()},
+        "kernels_per_step_by_scope": {k: v / args.chunk for k, v in stages.most_common()},
+    }
+    print(json.dumps(row), flush=True)
+    print(f"{row['kernels_per_step']:.0f} kernels per step ({device.device_kind}, {args.seeds} seeds)")
+    for title, counts in (("by kind", row["kernels_per_step_by_kind"]), ("by stage", row["kernels_per_step_by_scope"])):
+        print(f"  {title}: " + ", ".join(f"{k} {v:.0f}" for k, v in counts.items() if v >= 0.5))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
