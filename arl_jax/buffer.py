@@ -16,64 +16,80 @@ from arl_jax.scopes import step_scope
 UNLABELLED = -1.0
 
 
+# A transition's columns in a buffer row, in order; the one-number ones read back as ``[C]``.
+COLUMNS = ("obs", "action", "reward", "next_obs", "terminal", "trial", "label")
+SCALARS = ("reward", "terminal", "trial", "label")
+
+
 @struct.dataclass
 class Buffer:
-    obs: jax.Array  # [C, obs_dim]
-    action: jax.Array  # [C, act_dim]
-    reward: jax.Array  # [C]
-    next_obs: jax.Array  # [C, obs_dim], as observed before any reset or phase switch
-    terminal: jax.Array  # [C], 1.0 only where the task was solved
-    trial: jax.Array  # [C] int32, the trial a forward transition belongs to
-    label: jax.Array  # [C], the trial's final success (0/1), UNLABELLED until it ends
+    """One float32 row per transition, so a write is one scatter and a batch one gather (a field per
+    array took one kernel each on a GPU). The fields are views of the rows' columns."""
+
+    rows: jax.Array  # [C, 2 * obs_dim + act_dim + 4]: the COLUMNS side by side
     ptr: jax.Array  # () int32, next slot to write
     size: jax.Array  # () int32, filled slots
+    obs_size: int = struct.field(pytree_node=False)
 
     @property
     def capacity(self) -> int:
-        return self.reward.shape[-1]
+        return self.rows.shape[-2]
+
+    def span(self, name: str) -> slice:
+        """Where column ``name`` lies in a row."""
+        action_size = self.rows.shape[-1] - 2 * self.obs_size - len(SCALARS)
+        begin = 0
+        for column in COLUMNS:
+            width = 1 if column in SCALARS else action_size if column == "action" else self.obs_size
+            if column == name:
+                return slice(begin, begin + width)
+            begin += width
+        raise KeyError(name)
+
+    def column(self, name: str) -> jax.Array:
+        values = self.rows[..., self.span(name)]
+        return values[..., 0] if name in SCALARS else values
+
+    obs = property(lambda self: self.column("obs"))  # [C, obs_dim]
+    action = property(lambda self: self.column("action"))  # [C, act_dim]
+    reward = property(lambda self: self.column("reward"))  # [C]
+    next_obs = property(lambda self: self.column("next_obs"))  # [C, obs_dim], before any reset or switch
+    terminal = property(lambda self: self.column("terminal"))  # [C], 1.0 only where the task was solved
+    trial = property(lambda self: self.column("trial").astype(jnp.int32))  # [C], the forward trial's id
+    label = property(lambda self: self.column("label"))  # [C], the trial's c_T (0/1), UNLABELLED until it ends
 
 
 def init(capacity: int, obs_size: int, action_size: int) -> Buffer:
-    return Buffer(
-        obs=jnp.zeros((capacity, obs_size), jnp.float32),
-        action=jnp.zeros((capacity, action_size), jnp.float32),
-        reward=jnp.zeros((capacity,), jnp.float32),
-        next_obs=jnp.zeros((capacity, obs_size), jnp.float32),
-        terminal=jnp.zeros((capacity,), jnp.float32),
-        trial=jnp.zeros((capacity,), jnp.int32),
-        label=jnp.full((capacity,), UNLABELLED, jnp.float32),
-        ptr=jnp.zeros((), jnp.int32),
-        size=jnp.zeros((), jnp.int32),
-    )
+    rows = jnp.zeros((capacity, 2 * obs_size + action_size + len(SCALARS)), jnp.float32)
+    empty = Buffer(rows=rows, ptr=jnp.zeros((), jnp.int32), size=jnp.zeros((), jnp.int32), obs_size=obs_size)
+    return empty.replace(rows=rows.at[:, empty.span("label")].set(UNLABELLED))
 
 
 def nbytes(capacity: int, obs_size: int, action_size: int) -> int:
     """Bytes one buffer of this shape occupies."""
-    return 4 * capacity * (2 * obs_size + action_size + 4)
+    return 4 * capacity * (2 * obs_size + action_size + len(SCALARS))
 
 
 def add(buf: Buffer, tr: Transition, trial: jax.Array, write: jax.Array) -> Buffer:
     """Write one transition at ``ptr`` if ``write``; otherwise leave the buffer as it is.
 
     The row at ``ptr`` is rewritten with its own contents when not writing, so
-    a full ring never loses its oldest transition to a skipped write.
+    a full ring never loses its oldest transition to a skipped write. Trial ids are
+    stored as float32: exact up to 2**24 trials.
     """
     i = buf.ptr
-
-    def put(column, value):
-        return column.at[i].set(jnp.where(write, value, column[i]))
-
-    new = buf.replace(
-        obs=put(buf.obs, tr.obs),
-        action=put(buf.action, tr.action),
-        reward=put(buf.reward, tr.reward),
-        next_obs=put(buf.next_obs, tr.next_obs),
-        terminal=put(buf.terminal, tr.terminal),
-        trial=put(buf.trial, trial),
-        label=put(buf.label, jnp.float32(UNLABELLED)),
-    )
+    row = jnp.concatenate(
+        [
+            tr.obs,
+            tr.action,
+            jnp.stack([tr.reward]),
+            tr.next_obs,
+            jnp.stack([tr.terminal, trial.astype(jnp.float32), jnp.float32(UNLABELLED)]),
+        ]
+    ).astype(jnp.float32)
     step = write.astype(jnp.int32)
-    return new.replace(
+    return buf.replace(
+        rows=buf.rows.at[i].set(jnp.where(write, row, buf.rows[i])),
         ptr=(buf.ptr + step) % buf.capacity,
         size=jnp.minimum(buf.size + step, buf.capacity),
     )
@@ -90,19 +106,15 @@ def relabel(
     offsets = jnp.arange(window)
     slots = (start + offsets) % buf.capacity
     mask = apply & (offsets < length)
-    values = jnp.where(mask, label.astype(jnp.float32), buf.label[slots])
-    return buf.replace(label=buf.label.at[slots].set(values))
+    column = buf.span("label").start
+    values = jnp.where(mask, label.astype(jnp.float32), buf.rows[slots, column])
+    return buf.replace(rows=buf.rows.at[slots, column].set(values))
 
 
 @step_scope("sample_batch")
 def sample(buf: Buffer, key: jax.Array, batch_size: int) -> tuple[Transition, jax.Array]:
     """A uniform batch of filled slots, and their labels ``[B]``."""
     index = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buf.size, 1))
-    batch = Transition(
-        obs=buf.obs[index],
-        action=buf.action[index],
-        reward=buf.reward[index],
-        next_obs=buf.next_obs[index],
-        terminal=buf.terminal[index],
-    )
-    return batch, buf.label[index]
+    drawn = buf.replace(rows=buf.rows[index])
+    batch = Transition(drawn.obs, drawn.action, drawn.reward, drawn.next_obs, drawn.terminal)
+    return batch, drawn.label

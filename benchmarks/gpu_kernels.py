@@ -40,7 +40,9 @@ def target_device(target_config: str) -> jax.Device:
     from jax.experimental import topologies
 
     try:
-        topology = topologies.get_topology_desc(platform="cuda", topology="1x1x1", target_config=target_config)
+        topology = topologies.get_topology_desc(
+            platform="cuda", topology="1x1x1", target_config=target_config
+        )
     except (NotImplementedError, RuntimeError) as e:
         raise SystemExit(
             "no CUDA plugin to compile with: install jax[cuda12] at the device's jax version and run with"
@@ -110,8 +112,9 @@ def main(argv=None) -> int:
     }
     print(json.dumps(row), flush=True)
     print(f"{row['kernels_per_step']:.0f} kernels per step ({device.device_kind}, {args.seeds} seeds)")
-    for title, counts in (("by kind", row["kernels_per_step_by_kind"]), ("by stage", row["kernels_per_step_by_scope"])):
-        print(f"  {title}: " + ", ".join(f"{k} {v:.0f}" for k, v in counts.items() if v >= 0.5))
+    for title in ("kind", "scope"):
+        counts = row[f"kernels_per_step_by_{title}"]
+        print(f"  by {title}: " + ", ".join(f"{k} {v:.0f}" for k, v in counts.items() if v >= 0.5))
     return 0
 
 

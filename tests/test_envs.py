@@ -131,8 +131,10 @@ def test_walls_are_merged_and_cover_exactly_the_wall_cells():
 
 
 def test_mjx_matches_c_mujoco_with_contacts():
+    """Against C MuJoCo's line search run to MuJoCo's default of 50 steps: C's own search takes
+    other steps than MJX's, and with maze2d's two it stops short of MJX's answer."""
     env = envs.make("maze2d_1way")
-    model = mujoco.MjModel.from_xml_string(env.xml)
+    model = mujoco.MjModel.from_xml_string(env.xml.replace('ls_iterations="2"', 'ls_iterations="50"'))
     data = mujoco.MjData(model)
     rng = np.random.default_rng(0)
     actions = np.clip(rng.normal(0.5, 0.7, (300, 2)), -1, 1).astype(np.float32)
@@ -150,6 +152,32 @@ def test_mjx_matches_c_mujoco_with_contacts():
         worst = max(worst, np.abs(np.asarray(state.data.qpos) - data.qpos).max())
     assert contacts > 50  # the trajectory really touches walls
     assert worst < 2e-3
+
+
+def test_two_line_search_iterations_give_exactly_what_more_would():
+    """The point mass's line search never needs a third step (why maze2d sets ls_iterations=2:
+    under vmap MJX runs every allowed one)."""
+    env = envs.make("maze2d_4way")
+    more = mujoco.MjModel.from_xml_string(env.xml.replace('ls_iterations="2"', 'ls_iterations="4"'))
+    assert more.opt.ls_iterations == 4 and env.mj_model.opt.ls_iterations == 2
+    more_env = envs.make("maze2d_4way")
+    more_env.mjx_model = mujoco.mjx.put_model(more)
+    n, steps = 64, 300
+    start = jax.vmap(env.sample_valid_state)(jax.random.split(jax.random.PRNGKey(4), n))
+    # Pushes held for 10 steps with noise: the ball meets walls and corners at every speed.
+    held = jax.random.uniform(jax.random.PRNGKey(5), (steps // 10, n, 2), minval=-1.5, maxval=1.5)
+    actions = jnp.repeat(held, 10, axis=0) + 0.3 * jax.random.normal(jax.random.PRNGKey(6), (steps, n, 2))
+
+    def rollout(e):
+        def body(s, a):
+            s = jax.vmap(e.step)(s, a)
+            return s, s.obs
+
+        return np.asarray(jax.jit(lambda s: jax.lax.scan(body, s, actions)[1])(start))
+
+    two, four = rollout(env), rollout(more_env)
+    assert (wall_distance(env.maze, two[..., :2].reshape(-1, 2)) < 0.11).mean() > 0.05  # in contact often
+    np.testing.assert_array_equal(two, four)
 
 
 def test_bad_layouts_are_rejected():
