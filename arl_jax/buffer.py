@@ -56,7 +56,7 @@ class Buffer:
     next_obs = property(lambda self: self.column("next_obs"))  # [C, obs_dim], before any reset or switch
     terminal = property(lambda self: self.column("terminal"))  # [C], 1.0 only where the task was solved
     trial = property(lambda self: self.column("trial").astype(jnp.int32))  # [C], the forward trial's id
-    label = property(lambda self: self.column("label"))  # [C], the trial's c_T (0/1), UNLABELLED until it ends
+    label = property(lambda self: self.column("label"))  # [C], the trial's c_T (0/1); UNLABELLED: running
 
 
 def init(capacity: int, obs_size: int, action_size: int) -> Buffer:
