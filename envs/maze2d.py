@@ -25,7 +25,10 @@ def point_mass_xml(maze: Maze, visuals: bool = False) -> str:
     has no vertical joint), Newton with one iteration and two line-search
     steps (MJX runs every allowed step under vmap; the point mass's search never
     changes anything in a third or fourth, so two give exactly what four did),
-    and Euler damping off (damping 1 on a 4.19 kg ball at 0.01 s is far from
+    no warm start (one iteration from the unconstrained acceleration lands on
+    C MuJoCo's converged answer, 1e-4 m mean error over contact-heavy rollouts;
+    from the last step's acceleration it missed by 0.02 m on average and by
+    metres at worst), and Euler damping off (damping 1 on a 4.19 kg ball at 0.01 s is far from
     needing implicit integration). ``visuals`` adds, for rendering only, a floor and the goal
     region as a translucent disc (neither collides).
     """
@@ -48,7 +51,7 @@ def point_mass_xml(maze: Maze, visuals: bool = False) -> str:
 <mujoco model="maze2d">
   <compiler angle="radian"/>
   <option timestep="0.01" gravity="0 0 0" iterations="1" ls_iterations="2">
-    <flag eulerdamp="disable"/>
+    <flag eulerdamp="disable" warmstart="disable"/>
   </option>
   <worldbody>
     <light pos="0 0 10" dir="0 0 -1"/>
