@@ -8,18 +8,38 @@
 # figure in $OUT (the first call also the optimized HLO of the largest programs, train_hlo.tgz),
 # and with --throughput the rows in $OUT/methods_throughput.txt and their optimized
 # HLO in $OUT/hlo.tar (few files: a call returns at most eight).
-#   bash benchmarks/table2_gpu.sh BUDGET_S [--throughput]   (under the call's limit: see paper_run.sh)
+# With --versus DIR (a checkout of an earlier commit, carried), the call first times the 10-seed
+# maze2d step of DIR's code and of this one on the same card (benchmarks/throughput.py, about a
+# minute for both), rows in $OUT/versus.txt: a change's speed measured before and after.
+#   bash benchmarks/table2_gpu.sh BUDGET_S [--throughput] [--versus DIR]   (under the call's limit: see paper_run.sh)
 # BUDGET_S about 90 s under the call's limit (510 for 600): the stop saves 50 seeds' buffers (about
 # 2.6 GB), evaluates and plots after the budget; on the CPU the stop alone took 19 s.
 set -uo pipefail
-budget=${1:?seconds this call may take}; throughput=${2:-}
+budget=${1:?seconds this call may take}; shift
+throughput=; versus=
+while [ $# -gt 0 ]; do
+  case $1 in
+    --throughput) throughput=1 ;;
+    --versus) versus=${2:?--versus needs a directory}; shift ;;
+    *) echo "unknown option $1" >&2; exit 2 ;;
+  esac
+  shift
+done
 run=/tmp/arl_runs/table2_maze2d_4way
 export PYTHONPATH=/tmp/site:$PWD JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
 if [ ! -d /tmp/site/mujoco ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .wheels/*.whl
   nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv,noheader
 fi
-if [ "$throughput" = --throughput ]; then
+if [ -n "$versus" ]; then
+  for tree in "$(cd "$versus" && pwd)" "$PWD"; do
+    echo "== $tree ($(cat "$tree/.commit" 2>/dev/null || git -C "$tree" rev-parse --short HEAD 2>/dev/null))"
+    (cd "$tree" && PYTHONPATH=/tmp/site:$tree python3 benchmarks/throughput.py --env maze2d_1way --seeds 10 \
+      --chunk 100 --repeats 3 --capacity 100000)
+  done > "$OUT/versus.txt" 2>&1
+  grep -v '^{' "$OUT/versus.txt" | grep -v -i warp
+fi
+if [ -n "$throughput" ]; then
   python3 benchmarks/throughput.py --env maze2d_4way --seeds 10 --chunk 100 --repeats 3 \
     --capacity 200000 --methods ours,r3l,lnt,reset_rl,oracle_rl --hlo-dir /tmp/hlo \
     > "$OUT/methods_throughput.txt" 2>&1
