@@ -24,7 +24,7 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
         os.environ["MUJOCO_GL"] = "disable"
 
 from envs.antmaze import AntMaze
-from envs.base import Env, EnvState
+from envs.base import Env, EnvState, Physics
 from envs.dclaw import DClawPose, DClawTurn
 from envs.maze2d import Maze2d
 
@@ -50,4 +50,4 @@ def make(name: str) -> Env:
     return _REGISTRY[name]()
 
 
-__all__ = ["Env", "EnvState", "make", "names"]
+__all__ = ["Env", "EnvState", "Physics", "make", "names"]

@@ -141,8 +141,8 @@ class AntMaze(MazeTask):
       flipped ant fails its trial and the curriculum resets it. ``is_finite`` is false for NaN or
       inf, and for any |qvel| above 100 (an exploded simulation): the trainer resets such a state
       and counts it apart from manual resets.
-    State: ``EnvState.data`` (MJX data; qpos [15], qvel [14]) and ``EnvState.obs``. The env never
-      resets itself.
+    State: ``EnvState.data`` (``Physics``, the integration state; qpos [15], qvel [14]) and
+      ``EnvState.obs``. The env never resets itself.
     """
 
     observation_size = 29

@@ -25,15 +25,43 @@ with contextlib.redirect_stdout(io.StringIO()):
 
 
 @struct.dataclass
+class Physics:
+    """What a physics step reads of MJX's data: MuJoCo's integration state (``mjSTATE_INTEGRATION``:
+    time, positions, velocities, activations, warm start, controls, applied forces, mocap and
+    equality state, user data). Everything else in ``mjx.Data`` is recomputed from these by the
+    next step, so an env keeps only these between steps: XLA then drops what no step reads (the
+    point mass's step took 25% fewer kernels on an H100 than carrying all of ``mjx.Data``)."""
+
+    time: jax.Array
+    qpos: jax.Array
+    qvel: jax.Array
+    act: jax.Array
+    history: jax.Array
+    qacc_warmstart: jax.Array
+    plugin_state: jax.Array
+    ctrl: jax.Array
+    qfrc_applied: jax.Array
+    xfrc_applied: jax.Array
+    eq_active: jax.Array
+    mocap_pos: jax.Array
+    mocap_quat: jax.Array
+    userdata: jax.Array
+
+    @classmethod
+    def of(cls, data: mjx.Data) -> Physics:
+        return cls(**{name: getattr(data, name) for name in cls.__dataclass_fields__})
+
+
+@struct.dataclass
 class EnvState:
     """State of one env instance.
 
     Attributes:
-      data: MJX physics state (qpos, qvel, ctrl, and derived quantities).
+      data: the physics state a step starts from (``Physics``: qpos, qvel, ctrl, ...).
       obs: observation of ``data``, ``[observation_size]``.
     """
 
-    data: mjx.Data
+    data: Physics
     obs: jax.Array
 
 
@@ -70,7 +98,13 @@ class Env(abc.ABC):
     def set_state(self, qpos: jax.Array, qvel: jax.Array) -> EnvState:
         """An EnvState with the given joint positions and velocities, zero control."""
         data = self._data_template.replace(qpos=qpos, qvel=qvel)
-        return EnvState(data=data, obs=self._observe(data))
+        return EnvState(data=Physics.of(data), obs=self._observe(data))
+
+    def mjx_data(self, physics: Physics) -> mjx.Data:
+        """Full MJX data holding ``physics`` (its derived quantities are stale until a step)."""
+        return self._data_template.replace(
+            **{name: getattr(physics, name) for name in Physics.__dataclass_fields__}
+        )
 
     def reset(self, key: jax.Array) -> EnvState:
         """A draw from the task's fixed initial distribution (alias of sample_initial_state)."""
@@ -79,13 +113,16 @@ class Env(abc.ABC):
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         """Advance ``n_substeps`` physics steps with ``action`` clipped to [-1, 1]."""
         action = jnp.clip(action, -1.0, 1.0)
-        data = state.data.replace(ctrl=self._ctrl(state.data, action))
+        physics = state.data.replace(ctrl=self._ctrl(state.data, action))
 
-        def physics_step(d, _):
-            return self._post_physics(mjx.step(self.mjx_model, d)), None
+        def advance(p: Physics) -> mjx.Data:
+            return self._post_physics(mjx.step(self.mjx_model, self.mjx_data(p)))
 
-        data, _ = jax.lax.scan(physics_step, data, None, length=self.n_substeps)
-        return EnvState(data=data, obs=self._observe_after(data, action))
+        physics, _ = jax.lax.scan(
+            lambda p, _: (Physics.of(advance(p)), None), physics, None, self.n_substeps - 1
+        )
+        data = advance(physics)  # the last one outside the loop: the observation may read any of it
+        return EnvState(data=Physics.of(data), obs=self._observe_after(data, action))
 
     def is_finite(self, state: EnvState) -> jax.Array:
         """False where physics blew up (NaN or inf in qpos or qvel)."""
@@ -96,7 +133,7 @@ class Env(abc.ABC):
         return self.success(state).astype(jnp.float32)
 
     # Hooks for subclasses.
-    def _ctrl(self, data: mjx.Data, action: jax.Array) -> jax.Array:
+    def _ctrl(self, data: Physics, action: jax.Array) -> jax.Array:
         """Actuator controls for ``action`` (in [-1, 1]) from the state ``data``."""
         return action
 

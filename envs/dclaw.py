@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from envs.base import Env, EnvState, mjx
+from envs.base import Env, EnvState, Physics, mjx
 
 LINK = 0.068  # metres between joints, and the distal link to the fingertip's centre
 TIP_RADIUS = 0.011
@@ -124,7 +124,7 @@ class _Claw(Env):
     action_size = 9
     n_claw = 9  # claw joints come first in qpos
 
-    def _ctrl(self, data: mjx.Data, action: jax.Array) -> jax.Array:
+    def _ctrl(self, data: Physics, action: jax.Array) -> jax.Array:
         """Joint targets: the action mapped from [-1, 1] to each joint's range, clipped to it,
         then kept within MAX_JOINT_SPEED x dt of the joint's current position."""
         low, high = jnp.asarray(LOW), jnp.asarray(HIGH)
@@ -171,8 +171,8 @@ class DClawPose(_Claw):
       only ([-pi/3, 0]), at rest; last action zero. ``sample_initial_state``: ROBEL's reset pose
       (0, -pi/3, pi/3) per finger, at rest (no noise). ``in_initial_region``: mean absolute error
       to the reset pose below 10 degrees.
-    State: ``EnvState.data`` (MJX data; qpos [9], qvel [9], ctrl the joint targets) and
-      ``EnvState.obs``. No contacts. The env never resets itself.
+    State: ``EnvState.data`` (``Physics``, the integration state; qpos [9], qvel [9], ctrl the
+      joint targets) and ``EnvState.obs``. No contacts. The env never resets itself.
     """
 
     name = "dclaw_pose"

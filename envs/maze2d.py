@@ -91,8 +91,8 @@ class Maze2d(MazeTask):
       length (first in reading order on ties) plus the same noise, zero
       velocity. ``reset`` is the same distribution. ``in_initial_region``: within
       0.5 m of that cell's centre (LNT's reset goal).
-    State: ``EnvState.data`` (MJX data; qpos = (x, y), qvel = (vx, vy)) and
-      ``EnvState.obs``. The env never resets itself.
+    State: ``EnvState.data`` (``Physics``, the integration state; qpos = (x, y), qvel = (vx, vy))
+      and ``EnvState.obs``. The env never resets itself.
     """
 
     observation_size = 4

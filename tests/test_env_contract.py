@@ -60,3 +60,37 @@ def test_the_contract(name):
     probe, grid = env.probe_states()
     assert grid["free"].shape == (len(grid["y"]), len(grid["x"])) and grid["free"].dtype == bool
     assert probe.obs.shape == (int(grid["free"].sum()), obs_size)
+
+
+@pytest.mark.parametrize(
+    "name",  # the ant's and the claw's compiles take about 30 s each: slow
+    [
+        "maze2d_4way",
+        pytest.param("antmaze_4way", marks=pytest.mark.slow),
+        pytest.param("dclaw_turn", marks=pytest.mark.slow),
+    ],
+)
+def test_carrying_the_integration_state_steps_exactly_as_carrying_all_of_mjx_data(name):
+    """An env keeps only ``Physics`` between steps; stepping the full MJX data instead (the next
+    step's inputs and every derived quantity) must give the same states, bit for bit."""
+    env = envs.make(name)
+    mjx = envs.base.mjx
+    n, steps = 8, 10
+    start = jax.vmap(env.sample_valid_state)(jax.random.split(jax.random.PRNGKey(0), n))
+    actions = jax.random.uniform(jax.random.PRNGKey(1), (steps, n, env.action_size), minval=-1, maxval=1)
+
+    def full_step(data, action):  # Env.step before it kept only Physics
+        data = data.replace(ctrl=env._ctrl(envs.Physics.of(data), jnp.clip(action, -1, 1)))
+        physics_step = lambda d, _: (env._post_physics(mjx.step(env.mjx_model, d)), None)  # noqa: E731
+        data, _ = jax.lax.scan(physics_step, data, None, length=env.n_substeps)
+        return data, jnp.concatenate([data.qpos, data.qvel])
+
+    def lean_step(state, action):
+        state = env.step(state, action)
+        return state, jnp.concatenate([state.data.qpos, state.data.qvel])
+
+    full_data = jax.vmap(env.mjx_data)(start.data)
+    full = jax.jit(lambda d: jax.lax.scan(jax.vmap(full_step), d, actions)[1])(full_data)
+    lean = jax.jit(lambda s: jax.lax.scan(jax.vmap(lean_step), s, actions)[1])(start)
+    assert np.abs(np.asarray(full)).max() > 0
+    np.testing.assert_array_equal(np.asarray(lean), np.asarray(full))
