@@ -44,16 +44,22 @@ def rollout_first_success(
 def evaluate_policy(
     env: Env,
     policy: Callable[[jax.Array], jax.Array],
-    key: jax.Array,
+    keys: dict[str, jax.Array],
     episodes: int,
     horizon: int,
-    initial: str = "valid",
-) -> dict[str, jax.Array]:
-    """AS and SR of ``policy`` from ``episodes`` initial states (``valid`` uniform, or ``initial``)."""
-    sampler = {"valid": env.sample_valid_state, "initial": env.sample_initial_state}[initial]
-    states = jax.vmap(sampler)(jax.random.split(key, episodes))
-    first = rollout_first_success(env, policy, states, horizon)
-    return {
-        "avg_steps": jnp.mean(jnp.minimum(first, horizon).astype(jnp.float32)),
-        "success_rate": jnp.mean((first <= horizon).astype(jnp.float32)),
-    }
+) -> dict[str, dict[str, jax.Array]]:
+    """AS and SR of ``policy`` from ``episodes`` initial states per entry of ``keys``, each named by
+    its distribution (``valid``: uniform valid states, ``initial``: the task's initial ones) and
+    drawn with its key. All of them run as one batch of episodes: one rollout to trace and
+    compile, whatever the number of distributions."""
+    samplers = {"valid": env.sample_valid_state, "initial": env.sample_initial_state}
+    starts = [jax.vmap(samplers[name])(jax.random.split(key, episodes)) for name, key in keys.items()]
+    first = rollout_first_success(env, policy, jax.tree.map(lambda *x: jnp.concatenate(x), *starts), horizon)
+    out = {}
+    for i, name in enumerate(keys):
+        mine = first[i * episodes : (i + 1) * episodes]
+        out[name] = {
+            "avg_steps": jnp.mean(jnp.minimum(mine, horizon).astype(jnp.float32)),
+            "success_rate": jnp.mean((mine <= horizon).astype(jnp.float32)),
+        }
+    return out

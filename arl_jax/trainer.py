@@ -517,18 +517,18 @@ class Trainer:
         task's initial distribution (EARL's deployed evaluation, ``eval_deployed/``)."""
         params = state.forward.actor_params
         key_valid, key_initial = jax.random.split(key)
-        out = {}
-        for name, initial, k in (("eval", "valid", key_valid), ("eval_deployed", "initial", key_initial)):
-            result = evaluate_policy(
-                self.env,
-                lambda obs: self.forward_sac.deterministic_action(params, obs),
-                k,
-                episodes or self.cfg.eval_episodes,
-                self.env.max_episode_steps,
-                initial=initial,
-            )
-            out.update({f"{name}/{m}": v for m, v in result.items()})
-        return out
+        results = evaluate_policy(
+            self.env,
+            lambda obs: self.forward_sac.deterministic_action(params, obs),
+            {"valid": key_valid, "initial": key_initial},
+            episodes or self.cfg.eval_episodes,
+            self.env.max_episode_steps,
+        )
+        return {
+            f"{prefix}/{m}": v
+            for prefix, name in (("eval", "valid"), ("eval_deployed", "initial"))
+            for m, v in results[name].items()
+        }
 
     def curriculum_grid(self, state: TrainState, probe: envs.EnvState, key: jax.Array) -> jax.Array:
         """C(s, a) over probe states ``[P]``, with a ~ pi_r(.|s) as the curriculum scores it."""

@@ -22,13 +22,12 @@ def point_mass_xml(maze: Maze, visuals: bool = False) -> str:
     time step 0.01 s. For MJX speed: walls merged into few boxes, only
     ball-wall contacts (contype/conaffinity), frictionless (condim 1: one
     constraint per contact instead of four), no gravity and no floor (the ball
-    has no vertical joint), Newton with one iteration and two line-search
-    steps (MJX runs every allowed step under vmap; the point mass's search never
-    changes anything in a third or fourth, so two give exactly what four did),
-    no warm start (one iteration from the unconstrained acceleration lands on
-    C MuJoCo's converged answer, 1e-4 m mean error over contact-heavy rollouts;
-    from the last step's acceleration it missed by 0.02 m on average and by
-    metres at worst), and Euler damping off (damping 1 on a 4.19 kg ball at 0.01 s is far from
+    has no vertical joint), Newton with one iteration from the unconstrained
+    acceleration (no warm start: it lands on C MuJoCo's converged answer, 1e-4 m
+    mean error over contact-heavy rollouts; from the last step's acceleration it
+    missed by 0.02 m on average and by metres at worst) and one line-search step
+    (MJX runs every allowed step under vmap; from there a second or fourth never
+    changes a bit), and Euler damping off (damping 1 on a 4.19 kg ball at 0.01 s is far from
     needing implicit integration). ``visuals`` adds, for rendering only, a floor and the goal
     region as a translucent disc (neither collides).
     """
@@ -50,7 +49,7 @@ def point_mass_xml(maze: Maze, visuals: bool = False) -> str:
     return f"""
 <mujoco model="maze2d">
   <compiler angle="radian"/>
-  <option timestep="0.01" gravity="0 0 0" iterations="1" ls_iterations="2">
+  <option timestep="0.01" gravity="0 0 0" iterations="1" ls_iterations="1">
     <flag eulerdamp="disable" warmstart="disable"/>
   </option>
   <worldbody>

@@ -136,7 +136,7 @@ def test_mjx_matches_c_mujoco_with_contacts():
     the converged answer (from the warm start it did not: 0.02 m mean error, 2.6 m worst, over 64
     bang-bang rollouts of 300 steps on 4way, against 1.2e-4 and 0.04 m now)."""
     env = envs.make("maze2d_1way")
-    converged = env.xml.replace('iterations="1" ls_iterations="2"', 'iterations="100" ls_iterations="50"')
+    converged = env.xml.replace('iterations="1" ls_iterations="1"', 'iterations="100" ls_iterations="50"')
     model = mujoco.MjModel.from_xml_string(converged.replace(' warmstart="disable"', ""))
     data = mujoco.MjData(model)
     rng = np.random.default_rng(0)
@@ -157,12 +157,12 @@ def test_mjx_matches_c_mujoco_with_contacts():
     assert worst < 2e-3
 
 
-def test_two_line_search_iterations_give_exactly_what_more_would():
-    """The point mass's line search never needs a third step (why maze2d sets ls_iterations=2:
-    under vmap MJX runs every allowed one)."""
+def test_one_line_search_step_gives_exactly_what_more_would():
+    """From the unconstrained acceleration (no warm start) the point mass's line search never
+    needs a second step (why maze2d sets ls_iterations=1: under vmap MJX runs every allowed one)."""
     env = envs.make("maze2d_4way")
-    more = mujoco.MjModel.from_xml_string(env.xml.replace('ls_iterations="2"', 'ls_iterations="4"'))
-    assert more.opt.ls_iterations == 4 and env.mj_model.opt.ls_iterations == 2
+    more = mujoco.MjModel.from_xml_string(env.xml.replace('ls_iterations="1"', 'ls_iterations="4"'))
+    assert more.opt.ls_iterations == 4 and env.mj_model.opt.ls_iterations == 1
     more_env = envs.make("maze2d_4way")
     more_env.mjx_model = mujoco.mjx.put_model(more)
     n, steps = 64, 300
@@ -178,9 +178,9 @@ def test_two_line_search_iterations_give_exactly_what_more_would():
 
         return np.asarray(jax.jit(lambda s: jax.lax.scan(body, s, actions)[1])(start))
 
-    two, four = rollout(env), rollout(more_env)
-    assert (wall_distance(env.maze, two[..., :2].reshape(-1, 2)) < 0.11).mean() > 0.05  # in contact often
-    np.testing.assert_array_equal(two, four)
+    one, four = rollout(env), rollout(more_env)
+    assert (wall_distance(env.maze, one[..., :2].reshape(-1, 2)) < 0.11).mean() > 0.05  # in contact often
+    np.testing.assert_array_equal(one, four)
 
 
 def test_bad_layouts_are_rejected():
