@@ -204,7 +204,7 @@ def test_a_machine_without_opengl_still_simulates_and_rendering_says_why():
         "from envs.render import RenderError, render_frames\n"
         "assert os.environ['MUJOCO_GL'] == 'disable', os.environ['MUJOCO_GL']\n"
         "env = envs.make('maze2d_1way')\n"
-        "s = env.step(env.reset(jax.random.PRNGKey(0)), jax.numpy.zeros(2))\n"
+        "s = jax.jit(env.step)(env.reset(jax.random.PRNGKey(0)), jax.numpy.zeros(2))  # eager MJX: 30 s\n"
         "assert np.isfinite(np.asarray(s.obs)).all()\n"
         "try:\n"
         "    render_frames(env, np.zeros((1, env.render_model().nq)))\n"
