@@ -6,6 +6,8 @@
 # same warm machine resume the run. Leaves $OUT/versus.txt (first call) and $OUT/ours/ (the run's
 # log, metrics gzipped, config).
 #   bash benchmarks/versus_then_ours.sh BUDGET_S DIR   (DIR: the earlier commit's checkout, carried)
+# DIR made here with: mkdir .baseline && git archive COMMIT arl_jax envs benchmarks configs \
+#   pyproject.toml | tar x -C .baseline && echo COMMIT > .baseline/.commit   (.baseline is ignored)
 set -uo pipefail
 budget=${1:?seconds this call may take}; versus=${2:?checkout to time against}
 export PYTHONPATH=/tmp/site:$PWD JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
