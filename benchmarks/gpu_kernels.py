@@ -26,10 +26,11 @@ import os
 import sys
 
 import jax
+from throughput import benchmark_config, chunk_program  # beside this script
 
 from arl_jax import config as config_lib
 from arl_jax import scopes
-from arl_jax.host import kernels_by_kind, kernels_by_scope, reduce_chunk
+from arl_jax.host import kernels_by_kind, kernels_by_scope
 from arl_jax.trainer import Trainer
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -52,20 +53,15 @@ def target_device(target_config: str) -> jax.Device:
 
 
 def compile_chunk(cfg: config_lib.Config, device: jax.Device) -> str:
-    """Optimized HLO of the jitted, vmapped training chunk (as the runner and throughput.py build
-    it) for ``device``, from the state's shapes only (nothing is allocated)."""
+    """Optimized HLO of the training chunk (``throughput.chunk_program``) for ``device``, from the
+    state's shapes only (nothing is allocated)."""
     trainer = Trainer(cfg)
     shapes = jax.eval_shape(
         jax.vmap(trainer.init), trainer.seed_keys(), *trainer.seed_lambdas(), trainer.seed_methods()
     )
     sharding = jax.sharding.SingleDeviceSharding(device)
     state = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), shapes)
-
-    def run(s):
-        s, metrics = jax.vmap(trainer.chunk)(s)
-        return s, reduce_chunk(metrics)
-
-    return jax.jit(run, donate_argnums=0).lower(state).compile().as_text()
+    return chunk_program(trainer).lower(state).compile().as_text()
 
 
 def main(argv=None) -> int:
@@ -80,17 +76,7 @@ def main(argv=None) -> int:
     p.add_argument("--hlo", help="also write the optimized HLO here (gzipped text)")
     args = p.parse_args(argv)
 
-    cfg = config_lib.load(
-        args.config,
-        args.set,
-        env=args.env,
-        seeds=args.seeds,
-        chunk_steps=args.chunk,
-        eval_every=args.chunk,
-        steps=max(args.capacity, args.chunk),
-        warmup_steps=0,
-        buffer={"capacity": args.capacity},
-    )
+    cfg = benchmark_config(args, args.seeds, [])
     with open(args.target) as f:
         device = target_device(f.read())
     hlo = compile_chunk(cfg, device)

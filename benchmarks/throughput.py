@@ -39,6 +39,17 @@ from arl_jax.host import (
 from arl_jax.trainer import Trainer
 
 
+def chunk_program(trainer: Trainer):
+    """The jitted, vmapped training chunk as a run compiles it: state in (donated), state and the
+    chunk's reduced metrics out."""
+
+    def run(s):
+        s, metrics = jax.vmap(trainer.chunk)(s)
+        return s, reduce_chunk(metrics)
+
+    return jax.jit(run, donate_argnums=0)
+
+
 def measure(
     cfg: config_lib.Config,
     repeats: int,
@@ -60,14 +71,10 @@ def measure(
         state, seeds = jax.tree.map(lambda x: x[:first_seeds], state), first_seeds
     jax.block_until_ready(state)
 
-    def run(s):
-        s, metrics = jax.vmap(trainer.chunk)(s)
-        return s, reduce_chunk(metrics)
-
     loop = PythonLoop(cfg) if loop_steps else None
     loop_times = []
     between = (lambda: loop_times.append(loop.run(loop_steps))) if loop else None
-    run_chunk = jax.jit(run, donate_argnums=0)
+    run_chunk = chunk_program(trainer)
     compiled, compile_s, chunk_times, _ = compile_and_time(run_chunk, (state,), repeats, between)
     chunk_s = median(chunk_times)
     hlo = compiled.as_text()
@@ -177,7 +184,8 @@ def device_peaks(size: int = 8192, repeats: int = 5) -> dict:
     return out
 
 
-def _config(args, seeds: int, overrides: list[str]) -> config_lib.Config:
+def benchmark_config(args, seeds: int, overrides: list[str]) -> config_lib.Config:
+    """The config a benchmark row runs: ``args``' config, env, chunk and buffer capacity, no warm-up."""
     return config_lib.load(
         args.config,
         [*args.set, *overrides],
@@ -212,7 +220,9 @@ def compare_methods(args) -> int:
         results = {}
         for label, overrides, first in runs:
             hlo = _hlo_path(args, f"{n}seeds_" + re.sub(r"[^A-Za-z0-9]+", "_", label))
-            result = measure(_config(args, n, overrides), args.repeats, first_seeds=first, hlo_path=hlo)
+            result = measure(
+                benchmark_config(args, n, overrides), args.repeats, first_seeds=first, hlo_path=hlo
+            )
             results[label] = result
             row = {
                 "benchmark": "methods",
@@ -283,7 +293,7 @@ def main(argv=None) -> int:
         print(json.dumps({"benchmark": "device_peaks", "device": device.device_kind, **peaks}), flush=True)
     rows = []
     for n in [int(s) for s in args.seeds.split(",")]:
-        cfg = _config(args, n, [])
+        cfg = benchmark_config(args, n, [])
         try:
             result = measure(cfg, args.repeats, args.python_loop, hlo_path=_hlo_path(args, f"{n}seeds"))
         except config_lib.ConfigError as e:
