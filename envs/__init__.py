@@ -29,6 +29,7 @@ from envs.dclaw import DClawPose, DClawTurn
 from envs.maze2d import Maze2d
 
 _REGISTRY: dict[str, Callable[[], Env]] = {
+    "maze2d_umaze": lambda: Maze2d("umaze"),
     "maze2d_1way": lambda: Maze2d("1way"),
     "maze2d_2way": lambda: Maze2d("2way"),
     "maze2d_4way": lambda: Maze2d("4way"),

@@ -17,6 +17,14 @@ import jax.numpy as jnp
 import numpy as np
 
 LAYOUTS: dict[str, tuple[str, ...]] = {
+    # D4RL's U-maze (maze2d-umaze): one route of 7 cells, the far end 6 cells from the goal.
+    "umaze": (
+        "#####",
+        "#GOO#",
+        "###O#",
+        "#OOO#",
+        "#####",
+    ),
     "1way": (
         "#######",
         "#G....#",

@@ -11,6 +11,7 @@ import envs
 
 # observation size, action size, episode steps (T_forward and T_reset by default), control step (s)
 SIZES = {
+    "maze2d_umaze": (4, 2, 500, 0.01),
     "maze2d_1way": (4, 2, 500, 0.01),
     "maze2d_2way": (4, 2, 500, 0.01),
     "maze2d_4way": (4, 2, 500, 0.01),

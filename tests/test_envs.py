@@ -7,7 +7,7 @@ import pytest
 import envs
 from envs.maze import LAYOUTS, Maze
 
-MAZES = ["maze2d_1way", "maze2d_2way", "maze2d_4way"]
+MAZES = ["maze2d_umaze", "maze2d_1way", "maze2d_2way", "maze2d_4way"]
 
 
 @pytest.mark.parametrize(
@@ -107,6 +107,8 @@ def test_initial_state_is_the_farthest_cell():
     assert maze.farthest_cell == (5, 5)
     assert maze.path_lengths()[(5, 5)] == 16
     assert Maze(LAYOUTS["4way"]).farthest_cell == (1, 1)  # four corners tie: first in reading order
+    umaze = Maze(LAYOUTS["umaze"])  # D4RL's U-maze: the far end of its one route, 6 cells away
+    assert (umaze.goal_cell, umaze.farthest_cell, umaze.path_lengths()[(3, 1)]) == ((1, 1), (3, 1), 6)
     env = envs.make("maze2d_1way")
     states = jax.vmap(env.sample_initial_state)(jax.random.split(jax.random.PRNGKey(5), 100))
     xy = np.asarray(states.obs[:, :2])
