@@ -9,6 +9,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
+import maze_scale  # noqa: E402
 import scaling  # noqa: E402
 import throughput  # noqa: E402
 
@@ -80,3 +81,14 @@ def test_gpu_kernels_compiles_the_training_chunk_for_a_given_device_and_counts_e
     stages = kernels_by_scope(hlo, scopes.NAMES)
     for stage in ("step_env", "write_buffers", "update_learners/critic", "update_learners/rnd_update"):
         assert stages[stage] > 0, stage
+
+
+def test_maze_scale_drives_the_ball_to_the_goal_and_says_how_long_it_took(capsys):
+    assert maze_scale.main(["--env", "maze2d_umaze", "--episodes", "16"]) == 0
+    (row,) = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
+    # The shortest-path controller reaches the goal from every start, in far fewer steps than the
+    # horizon; the random policy from the far end of the U's one route rarely does.
+    assert row["controller_sr"] == 1.0 and 20 < row["controller_as"] < 150
+    assert row["random_from_initial_reach"] < 0.5 and row["initial_cell_distance"] == 6
+    assert maze_scale.main(["--env", "antmaze_4way"]) == 2
+    assert "not a point-mass maze" in capsys.readouterr().err
