@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
+from arl_jax.rollout import evaluate_policy
 
 # Table II's OracleRL average steps (AS) per task, for the mazes whose names ours share.
 PAPER_ORACLE_AS = {"maze2d_1way": 81.5, "maze2d_2way": 41.2, "maze2d_4way": 30.9}
@@ -45,34 +46,28 @@ def next_cell_centres(maze) -> jax.Array:
 
 
 def shortest_path_policy(env: envs.Env):
-    """Thrust toward the centre of the next cell on the shortest path, damped by the velocity."""
+    """Thrust toward the centre of the next cell on the shortest path, damped by the velocity
+    (observations ``[..., 4]``)."""
     maze, table = env.maze, next_cell_centres(env.maze)
 
-    def policy(obs: jax.Array, _key: jax.Array) -> jax.Array:
-        col = jnp.clip(jnp.round(obs[0] / maze.scale).astype(jnp.int32), 0, maze.n_cols - 1)
-        row = jnp.clip(maze.n_rows - 1 - jnp.round(obs[1] / maze.scale).astype(jnp.int32), 0, maze.n_rows - 1)
-        return jnp.clip(GAIN * (table[row, col] - obs[:2]) - DAMPING * obs[2:4], -1.0, 1.0)
+    def policy(obs: jax.Array) -> jax.Array:
+        row, col = maze.cells_of(obs[..., :2])
+        target = table[jnp.clip(row, 0, maze.n_rows - 1), jnp.clip(col, 0, maze.n_cols - 1)]
+        return jnp.clip(GAIN * (target - obs[..., :2]) - DAMPING * obs[..., 2:4], -1.0, 1.0)
 
     return policy
 
 
-def random_policy(env: envs.Env):
-    def policy(_obs: jax.Array, key: jax.Array) -> jax.Array:
-        return jnp.tanh(jax.random.normal(key, (env.action_size,)))
-
-    return policy
-
-
-def successes(env: envs.Env, policy, starts: envs.EnvState, key: jax.Array) -> np.ndarray:
-    """``[episodes, horizon + 1]`` bool: success at the start and after each step."""
+def random_walk_successes(env: envs.Env, starts: envs.EnvState, key: jax.Array) -> np.ndarray:
+    """``[episodes, horizon]`` bool: success after each step of the random policy (SAC's first:
+    tanh of a unit Gaussian) from ``starts``."""
 
     def episode(state, key):
         def body(s, k):
-            s = env.step(s, policy(s.obs, k))
+            s = env.step(s, jnp.tanh(jax.random.normal(k, (env.action_size,))))
             return s, env.success(s)
 
-        after = jax.lax.scan(body, state, jax.random.split(key, env.max_episode_steps))[1]
-        return jnp.concatenate([env.success(state)[None], after])
+        return jax.lax.scan(body, state, jax.random.split(key, env.max_episode_steps))[1]
 
     n = starts.obs.shape[0]
     return np.asarray(jax.jit(jax.vmap(episode))(starts, jax.random.split(key, n)))
@@ -80,18 +75,18 @@ def successes(env: envs.Env, policy, starts: envs.EnvState, key: jax.Array) -> n
 
 def measure(name: str, episodes: int) -> dict:
     env = envs.make(name)
-    keys = jax.random.split(jax.random.PRNGKey(0), episodes)
-    uniform = jax.vmap(env.sample_valid_state)(keys)
-    reached = successes(env, shortest_path_policy(env), uniform, jax.random.PRNGKey(1))
-    steps = np.where(reached.any(1), reached.argmax(1), env.max_episode_steps)
-    initial = jax.vmap(env.sample_initial_state)(keys)
-    wandered = successes(env, random_policy(env), initial, jax.random.PRNGKey(2))
+    # AS and SR as the trainer's evaluation computes them, from uniform valid starts.
+    policy, horizon = shortest_path_policy(env), env.max_episode_steps
+    evaluate = jax.jit(lambda key: evaluate_policy(env, policy, {"valid": key}, episodes, horizon))
+    controller = evaluate(jax.random.PRNGKey(0))["valid"]
+    initial = jax.vmap(env.sample_initial_state)(jax.random.split(jax.random.PRNGKey(0), episodes))
+    wandered = random_walk_successes(env, initial, jax.random.PRNGKey(2))
     return {
         "env": name,
         "cells": len(env.maze.free_cells),
         "initial_cell_distance": env.maze.path_lengths()[env.maze.farthest_cell],
-        "controller_as": float(steps.mean()),
-        "controller_sr": float(reached.any(1).mean()),
+        "controller_as": float(controller["avg_steps"]),
+        "controller_sr": float(controller["success_rate"]),
         "paper_oracle_as": PAPER_ORACLE_AS.get(name),
         "random_from_initial_reach": float(wandered.any(1).mean()),
         "random_from_initial_end": float(wandered[:, -1].mean()),

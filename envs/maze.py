@@ -172,10 +172,16 @@ class Maze:
         index = jax.random.randint(key_cell, (), 0, centres.shape[0])
         return centres[index] + jax.random.uniform(key_noise, (2,), minval=-noise, maxval=noise)
 
-    def in_free_cell(self, xy: jax.Array) -> jax.Array:
-        """True where a point lies inside a free cell (traceable)."""
+    def cells_of(self, xy: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """Row and column (int32, traceable, not clipped to the maze) of the cell whose centre is
+        nearest each point ``[..., 2]``: ``xy_cell`` for arrays."""
         col = jnp.round(xy[..., 0] / self.scale).astype(jnp.int32)
         row = (self.n_rows - 1 - jnp.round(xy[..., 1] / self.scale)).astype(jnp.int32)
+        return row, col
+
+    def in_free_cell(self, xy: jax.Array) -> jax.Array:
+        """True where a point lies inside a free cell (traceable)."""
+        row, col = self.cells_of(xy)
         free = jnp.asarray(np.array([[ch != "#" for ch in line] for line in self.layout]))
         inside = (row >= 0) & (row < self.n_rows) & (col >= 0) & (col < self.n_cols)
         return inside & free[jnp.clip(row, 0, self.n_rows - 1), jnp.clip(col, 0, self.n_cols - 1)]
