@@ -44,7 +44,7 @@ def _load(target: Path, seed_index: int | None):
     else:
         state = checkpoint_lib.restore(mngr, step, template, include_buffers=False)
     # Evaluation needs no buffers, so their unrestored placeholders are dropped; the other leaves
-    # the restore returns as bare shapes (MJX data fields of size zero) become zero arrays.
+    # the restore returns as bare shapes (the physics state's fields of size zero) become zero arrays.
     state = state.replace(forward_buffer=None, reset_buffer=None)
     state = jax.tree.map(
         lambda x: jnp.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x, state
