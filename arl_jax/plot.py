@@ -41,10 +41,12 @@ CURVES = [
     ("curriculum/manual_resets", "manual resets (MR)", "cumulative count"),
 ]
 
-# (key, title): means since the last log row, so each point is the behaviour between two rows.
+# (key, title): means since the last log row, so each point is the behaviour between two rows
+# (eval/ keys: measured at the row's step).
 DIAGNOSTICS = [
     ("forward/q", "forward Q"),
     ("forward/entropy", "forward policy entropy"),
+    ("eval/forward_q_bias", "forward critic bias (Q - Monte-Carlo return)"),
     ("reset/q", "reset Q"),
     ("reset/entropy", "reset policy entropy"),
     ("reset/reward", "reset reward (RND bonus)"),

@@ -1,4 +1,5 @@
-"""Episodic evaluation of a policy: AS and SR, as pure functions (the trainer's and the CLI's).
+"""Episodic evaluation of a policy: AS and SR, and the Monte-Carlo soft return a SAC critic is
+checked against, as pure functions (the trainer's and the CLI's).
 
 AS (average episode steps) is the mean number of steps to success, counting
 the horizon for a failed episode; SR is the fraction of episodes that succeed.
@@ -7,6 +8,7 @@ An episode that starts inside the goal region succeeds in 0 steps.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import jax
@@ -63,3 +65,40 @@ def evaluate_policy(
             "success_rate": jnp.mean((mine <= horizon).astype(jnp.float32)),
         }
     return out
+
+
+def soft_return_horizon(discount: float, tolerance: float = 1e-3) -> int:
+    """Steps after which ``discount ** steps <= tolerance``: a Monte-Carlo return cut off there misses
+    at most ``tolerance`` times the largest value (688 steps at 0.99)."""
+    return max(1, math.ceil(math.log(tolerance) / math.log(discount)))
+
+
+def soft_return(
+    env: Env,
+    sample: Callable[[jax.Array, jax.Array], tuple[jax.Array, jax.Array]],
+    states: EnvState,
+    first_action: jax.Array,
+    key: jax.Array,
+    discount: float,
+    entropy_weight: jax.Array,
+    horizon: int,
+) -> jax.Array:
+    """The Monte-Carlo value of taking ``first_action`` in each of a batch of states and following
+    ``sample`` after, as a SAC critic's target defines it: sum over t >= 0 of discount^t r_{t+1},
+    minus ``entropy_weight`` times the sum over t >= 1 of discount^t log pi(a_t | s_t), with the sparse
+    reward r = 1(s in G) and no terminal (Algorithm 1's trials do not end at the goal). ``sample``
+    maps (obs [E, d], key) to (actions, log-probabilities); ``[E]`` float32, cut off at ``horizon``.
+
+    A critic's Q at the same state and action minus this is its bias: positive where it
+    overestimates what its own policy earns."""
+
+    def body(carry, step_key):
+        state, action, weight, value = carry
+        state = jax.vmap(env.step)(state, action)
+        reward = jax.vmap(env.success)(state).astype(jnp.float32)
+        action, logp = sample(state.obs, step_key)
+        value = value + weight * reward - weight * discount * entropy_weight * logp
+        return (state, action, weight * discount, value), None
+
+    start = (states, first_action, jnp.float32(1.0), jnp.zeros(first_action.shape[0], jnp.float32))
+    return jax.lax.scan(body, start, jax.random.split(key, horizon))[0][3]

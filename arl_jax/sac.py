@@ -85,8 +85,12 @@ class SAC:
         )
 
     def sample_action(self, actor_params, obs: jax.Array, key: jax.Array) -> jax.Array:
+        return self.sample_with_logp(actor_params, obs, key)[0]
+
+    def sample_with_logp(self, actor_params, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """An action of the stochastic policy and its log-probability."""
         mean, log_std = self.actor.apply(actor_params, obs)
-        return sample_tanh_gaussian(mean, log_std, key)[0]
+        return sample_tanh_gaussian(mean, log_std, key)
 
     def deterministic_action(self, actor_params, obs: jax.Array) -> jax.Array:
         mean, _ = self.actor.apply(actor_params, obs)

@@ -20,7 +20,7 @@ from arl_jax.config import Config, derived
 from arl_jax.curriculum import FORWARD, RESET, Curriculum, Group, Limits, Methods, Signals, program_groups
 from arl_jax.discriminator import Discriminator, DiscriminatorState
 from arl_jax.rnd import RND, RNDState
-from arl_jax.rollout import evaluate_policy
+from arl_jax.rollout import evaluate_policy, soft_return, soft_return_horizon
 from arl_jax.sac import SAC, SACState, Transition
 from arl_jax.scopes import step_scope
 from arl_jax.sharding import seed_sharding
@@ -514,21 +514,51 @@ class Trainer:
     def evaluate(self, state: TrainState, key: jax.Array, episodes: int | None = None) -> dict:
         """AS and SR of one seed's deterministic forward policy over ``episodes`` (default
         ``cfg.eval_episodes``) from uniform valid states (the paper's metrics, ``eval/``) and from the
-        task's initial distribution (EARL's deployed evaluation, ``eval_deployed/``)."""
+        task's initial distribution (EARL's deployed evaluation, ``eval_deployed/``); and the forward
+        critic's Q at uniform valid states against what its policy earns from them
+        (:meth:`forward_critic_check`)."""
         params = state.forward.actor_params
-        key_valid, key_initial = jax.random.split(key)
+        episodes = episodes or self.cfg.eval_episodes
+        key_valid, key_initial, key_critic = jax.random.split(key, 3)
         results = evaluate_policy(
             self.env,
             lambda obs: self.forward_sac.deterministic_action(params, obs),
             {"valid": key_valid, "initial": key_initial},
-            episodes or self.cfg.eval_episodes,
+            episodes,
             self.env.max_episode_steps,
         )
         return {
-            f"{prefix}/{m}": v
-            for prefix, name in (("eval", "valid"), ("eval_deployed", "initial"))
-            for m, v in results[name].items()
+            **{
+                f"{prefix}/{m}": v
+                for prefix, name in (("eval", "valid"), ("eval_deployed", "initial"))
+                for m, v in results[name].items()
+            },
+            **self.forward_critic_check(state, key_critic, episodes),
         }
+
+    def forward_critic_check(self, state: TrainState, key: jax.Array, episodes: int) -> dict:
+        """``eval/forward_q``: the forward critic's mean Q(s, a), a ~ pi_f, over uniform valid states;
+        ``eval/forward_q_bias``: that minus the Monte-Carlo soft return of the same (s, a) under the
+        forward policy (:func:`rollout.soft_return`). A bias that grows while the policy's return
+        falls is the critic overestimating where its data no longer reach."""
+        sac, hyper = self.forward_sac, self.forward_sac.hyper()
+        key_start, key_act, key_return = jax.random.split(key, 3)
+        starts = jax.vmap(self.env.sample_valid_state)(jax.random.split(key_start, episodes))
+        params = state.forward.actor_params
+        action, _ = sac.sample_with_logp(params, starts.obs, key_act)
+        q = sac.q_value(state.forward.critic_params, starts.obs, action)
+        discount = sac.cfg.discount
+        mc = soft_return(
+            self.env,
+            lambda obs, k: sac.sample_with_logp(params, obs, k),
+            starts,
+            action,
+            key_return,
+            discount,
+            hyper.alpha * hyper.entropy_backup,
+            soft_return_horizon(discount),
+        )
+        return {"eval/forward_q": jnp.mean(q), "eval/forward_q_bias": jnp.mean(q - mc)}
 
     def curriculum_grid(self, state: TrainState, probe: envs.EnvState, key: jax.Array) -> jax.Array:
         """C(s, a) over probe states ``[P]``, with a ~ pi_r(.|s) as the curriculum scores it."""

@@ -1,0 +1,41 @@
+"""The evaluation rollouts: AS/SR, and the Monte-Carlo soft return the forward critic is checked against."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from arl_jax.rollout import rollout_first_success, soft_return, soft_return_horizon
+
+
+def _goal_and_far_states(env):
+    """Two balls at rest: one on the goal, one in the cell farthest from it."""
+    far = jax.vmap(env.sample_initial_state)(jax.random.split(jax.random.PRNGKey(0), 1))
+    goal = jax.vmap(env.at_rest)(env.goal_xy[None])
+    return jax.tree.map(lambda a, b: jnp.concatenate([a, b]), goal, far)
+
+
+def test_first_success_is_zero_in_the_goal_and_past_the_horizon_when_never_reached():
+    env = envs.make("maze2d_umaze")
+    still = lambda obs: jnp.zeros((obs.shape[0], env.action_size))  # noqa: E731
+    first = rollout_first_success(env, still, _goal_and_far_states(env), horizon=30)
+    np.testing.assert_array_equal(np.asarray(first), [0, 31])
+
+
+def test_soft_return_counts_each_discounted_reward_and_every_later_entropy_term():
+    env = envs.make("maze2d_umaze")
+    discount, weight, logp, horizon = 0.9, 0.4, -0.5, 60
+    still = lambda obs, key: (jnp.zeros((obs.shape[0], env.action_size)), jnp.full(obs.shape[0], logp))  # noqa: E731
+    states = _goal_and_far_states(env)
+    value = soft_return(
+        env, still, states, jnp.zeros((2, env.action_size)), jax.random.PRNGKey(1), discount, weight, horizon
+    )
+    t = np.arange(horizon)
+    rewards = np.sum(discount**t)  # r_1 .. r_H, all 1 while the ball rests on the goal
+    entropy = -weight * logp * np.sum(discount ** (t + 1))  # log pi(a_t | s_t) for t = 1 .. H
+    np.testing.assert_allclose(np.asarray(value), [rewards + entropy, entropy], rtol=1e-5)
+
+
+def test_soft_return_horizon_cuts_off_where_the_discount_has_fallen_to_the_tolerance():
+    assert soft_return_horizon(0.99) == 688
+    assert 0.99**688 <= 1e-3 < 0.99**687
