@@ -1,7 +1,7 @@
-"""Command line: AS and SR of a checkpoint's deterministic forward policy, its curriculum heatmap
-and a video: ``python -m arl_jax.evaluate RUN_DIR_OR_CHECKPOINT [--episodes N] [--seed-index i]
-[--heatmap F] [--video F.mp4]``. The rollouts themselves are :mod:`arl_jax.rollout`'s, through
-:meth:`Trainer.evaluate` (the evaluation training logs).
+"""Command line: AS and SR of a checkpoint's deterministic forward policy, its critic's bias, its
+curriculum heatmap and a video: ``python -m arl_jax.evaluate RUN_DIR_OR_CHECKPOINT [--episodes N]
+[--seed-index i] [--heatmap F] [--video F.mp4]``. The rollouts themselves are
+:mod:`arl_jax.rollout`'s, through :meth:`Trainer.evaluate` (the evaluation training logs).
 """
 
 from __future__ import annotations
@@ -121,23 +121,29 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _print_table(trainer: Trainer, state, pick, step: int, episodes: int, seed: int) -> None:
-    """AS and SR per seed and as mean ± std, from uniform valid starts and the initial distribution
+    """AS and SR per seed and as mean ± std, from uniform valid starts and the initial distribution,
+    and the forward critic's Q at uniform starts with its bias against the Monte-Carlo return
     (a method column where the run trains several)."""
     keys = jax.random.split(jax.random.PRNGKey(seed), len(pick))
     result = jax.device_get(jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s, k, episodes)))(state, keys))
     valid = {m: result[f"eval/{m}"] for m in ("avg_steps", "success_rate")}
     initial = {m: result[f"eval_deployed/{m}"] for m in ("avg_steps", "success_rate")}
+    q, bias = result["eval/forward_q"], result["eval/forward_q_bias"]
     methods = [trainer.seed_groups()[i].method for i in pick]
     several = len(trainer.methods.rules) > 1
     names = ",".join(r.name for r in trainer.methods.rules)
     print(f"{trainer.cfg.env} {names}, checkpoint step {step:,}, {episodes} episodes per seed")
     column = f" {'method':<10}" if several else ""
-    print(f"{'seed':>5}{column} {'AS uniform':>11} {'SR uniform':>11} {'AS initial':>11} {'SR initial':>11}")
+    print(
+        f"{'seed':>5}{column} {'AS uniform':>11} {'SR uniform':>11} {'AS initial':>11} {'SR initial':>11}"
+        f" {'forward Q':>15} {'Q bias':>15}"
+    )
     for i, index in enumerate(pick):
         method = f" {methods[i]:<10}" if several else ""
         print(
             f"{index:>5}{method} {valid['avg_steps'][i]:>11.1f} {valid['success_rate'][i]:>11.2f} "
-            f"{initial['avg_steps'][i]:>11.1f} {initial['success_rate'][i]:>11.2f}"
+            f"{initial['avg_steps'][i]:>11.1f} {initial['success_rate'][i]:>11.2f} "
+            f"{q[i]:>15.1f} {bias[i]:>+15.1f}"
         )
 
     def ms(x):
@@ -148,7 +154,8 @@ def _print_table(trainer: Trainer, state, pick, step: int, episodes: int, seed: 
         label = f" {name:<10}" if several else ""
         print(
             f"{'mean':>5}{label} {ms(valid['avg_steps'][rows]):>11} {ms(valid['success_rate'][rows]):>11} "
-            f"{ms(initial['avg_steps'][rows]):>11} {ms(initial['success_rate'][rows]):>11}"
+            f"{ms(initial['avg_steps'][rows]):>11} {ms(initial['success_rate'][rows]):>11} "
+            f"{ms(q[rows]):>15} {ms(bias[rows]):>15}"
         )
 
 
