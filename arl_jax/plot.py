@@ -161,6 +161,8 @@ def _plot_panels(runs, panels: list[tuple[str, str, str]], columns: int) -> tupl
             ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_thousands))
             ax.set_ylabel(unit)
             ax.grid(alpha=0.3)
+    for ax in axes[len(panels) :]:
+        ax.set_visible(False)  # the last row's spare panels
     axes[0].legend(loc="best", fontsize=8)
     fig.suptitle(f"{', '.join(envs)}: mean and std over {'/'.join(map(str, seeds))} seeds")
     fig.tight_layout()
