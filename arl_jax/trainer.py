@@ -545,7 +545,7 @@ class Trainer:
         key_start, key_act, key_return = jax.random.split(key, 3)
         starts = jax.vmap(self.env.sample_valid_state)(jax.random.split(key_start, episodes))
         params = state.forward.actor_params
-        action, _ = sac.sample_with_logp(params, starts.obs, key_act)
+        action = sac.sample_action(params, starts.obs, key_act)
         q = sac.q_value(state.forward.critic_params, starts.obs, action)
         discount = sac.cfg.discount
         mc = soft_return(

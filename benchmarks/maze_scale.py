@@ -7,9 +7,10 @@ The paper gives its mazes' names, not their layouts (ours are our own), but Tabl
 average steps to the goal (AS) of OracleRL, a policy trained from uniform starts to SR 1.00. A
 learned policy is not much faster than a controller that follows the shortest path at full
 thrust, so the controller's AS here is about the least AS a maze allows: where it is well above
-Table II's, the maze takes more steps than the paper's did. The random policy (SAC's first one:
-tanh of a unit Gaussian) started at the initial state says whether a trial can find the goal
-before anything is learned, what ResetRL and a reset-free start depend on.
+Table II's, the maze takes more steps than the paper's did. A random policy (tanh of a unit
+Gaussian; the trainer's warm-up acts uniformly in [-1, 1], and its freshly initialised actor is
+wider still) started at the initial state says whether a trial can find the goal before anything
+is learned, what ResetRL and a reset-free start depend on.
 
 One JSON line per env, then a table. Deterministic (fixed keys); CPU is fine.
 """
@@ -59,8 +60,8 @@ def shortest_path_policy(env: envs.Env):
 
 
 def random_walk_successes(env: envs.Env, starts: envs.EnvState, key: jax.Array) -> np.ndarray:
-    """``[episodes, horizon]`` bool: success after each step of the random policy (SAC's first:
-    tanh of a unit Gaussian) from ``starts``."""
+    """``[episodes, horizon]`` bool: success after each step of a random policy (tanh of a
+    unit Gaussian) from ``starts``."""
 
     def episode(state, key):
         def body(s, k):
