@@ -1,7 +1,8 @@
 """Command line: AS and SR of a checkpoint's deterministic forward policy, its critic's bias, its
-curriculum heatmap and a video: ``python -m arl_jax.evaluate RUN_DIR_OR_CHECKPOINT [--episodes N]
-[--seed-index i] [--heatmap F] [--video F.mp4]``. The rollouts themselves are
-:mod:`arl_jax.rollout`'s, through :meth:`Trainer.evaluate` (the evaluation training logs).
+curriculum heatmap, a video and its discriminator's data by maze cell: ``python -m arl_jax.evaluate
+RUN_DIR_OR_CHECKPOINT [--episodes N] [--seed-index i] [--heatmap F] [--video F.mp4] [--labels]``.
+The rollouts themselves are :mod:`arl_jax.rollout`'s, through :meth:`Trainer.evaluate` (the
+evaluation training logs); the cell table is :mod:`arl_jax.labels`'s.
 """
 
 from __future__ import annotations
@@ -16,11 +17,14 @@ import numpy as np
 
 from arl_jax import checkpoint as checkpoint_lib
 from arl_jax import config as config_lib
+from arl_jax import labels
 from arl_jax.trainer import Trainer
+from envs.maze_task import MazeTask
 
 
-def _load(target: Path, seed_index: int | None):
-    """The trainer and the agents' state of a run directory or one checkpoint step folder, and its step."""
+def _load(target: Path, seed_index: int | None, buffers: bool = False):
+    """The trainer and the agents' state of a run directory or one checkpoint step folder, and its step;
+    the replay buffers too where ``buffers`` (CheckpointError if the checkpoint was saved without them)."""
     run_dir, step = target, None
     if (target / "_CHECKPOINT_METADATA").exists() or target.parent.name == "checkpoints":
         run_dir, step = target.parent.parent, int(target.name)
@@ -40,12 +44,19 @@ def _load(target: Path, seed_index: int | None):
     template = jax.eval_shape(trainer.init_all)
     if step is None:  # the newest intact one; a named step is that step or an error
         skip = lambda message: print(f"skipped: {message}", file=sys.stderr)  # noqa: E731
-        step, state, _ = checkpoint_lib.restore_newest_intact(mngr, template, False, skip)
+        step, state, meta = checkpoint_lib.restore_newest_intact(mngr, template, buffers, skip)
     else:
-        state = checkpoint_lib.restore(mngr, step, template, include_buffers=False)
+        meta = checkpoint_lib.read_meta(mngr, step) if buffers else {}
+        state = checkpoint_lib.restore(mngr, step, template, include_buffers=buffers and meta["buffers"])
+    if buffers and not meta["buffers"]:
+        raise checkpoint_lib.CheckpointError(
+            f"checkpoint step {step} in {run_dir} holds no replay buffers (saved with"
+            " checkpoint.buffers=false), and --labels reads the forward buffer"
+        )
     # Evaluation needs no buffers, so their unrestored placeholders are dropped; the other leaves
     # the restore returns as bare shapes (the physics state's fields of size zero) become zero arrays.
-    state = state.replace(forward_buffer=None, reset_buffer=None)
+    if not buffers:
+        state = state.replace(forward_buffer=None, reset_buffer=None)
     state = jax.tree.map(
         lambda x: jnp.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x, state
     )
@@ -68,6 +79,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--heatmap", type=Path, help="PNG of C(s, a), a ~ pi_r, over the env's valid states")
     p.add_argument("--video", type=Path, help="MP4 of the deterministic forward policy (one seed)")
     p.add_argument("--video-episodes", type=int, default=3, help="episodes in the video, from uniform starts")
+    p.add_argument(
+        "--labels",
+        action="store_true",
+        help="per maze cell: the discriminator's labelled forward data there, their success share, the "
+        "trials since one last reached the cell, and C(s, a) on them (needs the checkpoint's buffers)",
+    )
     p.add_argument("--key", type=int, default=0, help="random seed of the evaluation")
     return p
 
@@ -90,14 +107,22 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {why}", file=sys.stderr)
             return 2
     try:
-        trainer, state, step = _load(args.target, args.seed_index)
+        trainer, state, step = _load(args.target, args.seed_index, buffers=args.labels)
     except checkpoint_lib.CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     seeds = range(trainer.n_seeds) if args.seed_index is None else [args.seed_index]
     pick = np.asarray(list(seeds))
     state = jax.tree.map(lambda x: x[pick], state)
-    if args.episodes is not None or not (args.heatmap or args.video):
+    if args.labels:
+        if not isinstance(trainer.env, MazeTask):
+            print(
+                f"error: --labels needs a maze env (the table is by cell); {trainer.cfg.env} has none",
+                file=sys.stderr,
+            )
+            return 2
+        _print_labels(trainer, state, pick, step, args.key)
+    if args.episodes is not None or not (args.heatmap or args.video or args.labels):
         _print_table(trainer, state, pick, step, args.episodes or 100, args.key)
     from envs.render import RenderError
 
@@ -157,6 +182,18 @@ def _print_table(trainer: Trainer, state, pick, step: int, episodes: int, seed: 
             f"{ms(initial['avg_steps'][rows]):>11} {ms(initial['success_rate'][rows]):>11} "
             f"{ms(q[rows]):>15} {ms(bias[rows]):>15}"
         )
+
+
+def _print_labels(trainer: Trainer, state, pick, step: int, seed: int) -> None:
+    """Each seed's discriminator data by maze cell (:mod:`arl_jax.labels`)."""
+    for i, index in enumerate(pick):
+        one = jax.tree.map(lambda x, i=i: x[i], state)
+        method = trainer.seed_groups()[index].method
+        print(
+            f"{trainer.cfg.env} seed {index} ({method}), checkpoint step {step:,}:"
+            f" {int(one.counters.trials):,} trials, {int(one.counters.successes):,} won"
+        )
+        print(labels.format_table(labels.cell_table(trainer, one, seed=seed)))
 
 
 def _video(trainer, state, path: Path, episodes: int, key: int, max_fps: float = 30.0) -> int:

@@ -102,3 +102,25 @@ def soft_return(
 
     start = (states, first_action, jnp.float32(1.0), jnp.zeros(first_action.shape[0], jnp.float32))
     return jax.lax.scan(body, start, jax.random.split(key, horizon))[0][3]
+
+
+def trial_outcome(
+    env: Env,
+    sample: Callable[[jax.Array, jax.Array], jax.Array],
+    states: EnvState,
+    first_action: jax.Array,
+    key: jax.Array,
+    steps: int,
+) -> jax.Array:
+    """Whether a forward trial of ``steps`` steps that takes ``first_action`` in each of a batch of
+    states and then follows ``sample`` (obs [E, d], key -> actions) ends in the goal: ``[E]`` bool,
+    the label c_T that the success discriminator C(s, a) is trained to predict (Algorithm 1 judges
+    a trial by its last state only)."""
+
+    def body(carry, step_key):
+        state, action = carry
+        state = jax.vmap(env.step)(state, action)
+        return (state, sample(state.obs, step_key)), None
+
+    last, _ = jax.lax.scan(body, (states, first_action), jax.random.split(key, steps))[0]
+    return jax.vmap(env.success)(last)

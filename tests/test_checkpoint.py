@@ -88,6 +88,21 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     assert evaluate.main([str(tmp_path / "missing")]) == 2
     assert "neither a run directory" in capsys.readouterr().err
 
+    # The discriminator's data by maze cell, read from the checkpoint's forward buffer; a checkpoint
+    # saved without buffers is refused in one line.
+    assert evaluate.main([str(part), "--labels", "--seed-index", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "seed 1 (ours)" in out and "trials since" in out and "SR uniform" not in out
+    bare = tmp_path / "bare"
+    shutil.copytree(part, bare)
+    mngr = checkpoint_lib.manager(bare, keep=3)
+    trainer = Trainer(config_lib.saved_run(bare)[1])
+    state = checkpoint_lib.restore(mngr, 400, trainer.init_all(), include_buffers=False)
+    checkpoint_lib.save(mngr, 500, state, {}, include_buffers=False)
+    assert evaluate.main([str(bare), "--labels"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "step 500" in err and "holds no replay buffers" in err
+
     # A video of the deterministic forward policy, rendered offscreen.
     video = tmp_path / "policy.mp4"
     assert (

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from arl_jax.rollout import rollout_first_success, soft_return, soft_return_horizon
+from arl_jax.rollout import rollout_first_success, soft_return, soft_return_horizon, trial_outcome
 
 
 def _goal_and_far_states(env):
@@ -39,3 +39,16 @@ def test_soft_return_counts_each_discounted_reward_and_every_later_entropy_term(
 def test_soft_return_horizon_cuts_off_where_the_discount_has_fallen_to_the_tolerance():
     assert soft_return_horizon(0.99) == 688
     assert 0.99**688 <= 1e-3 < 0.99**687
+
+
+def test_trial_outcome_judges_the_last_state_only():
+    env = envs.make("maze2d_umaze")
+    still = lambda obs, key: jnp.zeros((obs.shape[0], env.action_size))  # noqa: E731
+    states = _goal_and_far_states(env)
+    won = trial_outcome(env, still, states, jnp.zeros((2, env.action_size)), jax.random.PRNGKey(0), 20)
+    np.testing.assert_array_equal(np.asarray(won), [True, False])
+    # Pushed off the goal by its first action and never brought back: a trial that touched the goal
+    # but ended outside it is a failure (c_T), though its first step was a success.
+    away = jnp.asarray([[1.0, 0.0], [0.0, 0.0]])
+    won = trial_outcome(env, still, states, away, jax.random.PRNGKey(0), 500)
+    np.testing.assert_array_equal(np.asarray(won), [False, False])
