@@ -19,7 +19,6 @@ from arl_jax import checkpoint as checkpoint_lib
 from arl_jax import config as config_lib
 from arl_jax import labels
 from arl_jax.trainer import Trainer
-from envs.maze_task import MazeTask
 
 
 def _load(target: Path, seed_index: int | None, buffers: bool = False):
@@ -83,7 +82,8 @@ def _parser() -> argparse.ArgumentParser:
         "--labels",
         action="store_true",
         help="per maze cell: the discriminator's labelled forward data there, their success share, the "
-        "trials since one last reached the cell, and C(s, a) on them (needs the checkpoint's buffers)",
+        "trials since one last reached the cell and C(s, a) on them, then C against the forward trials "
+        "won from fresh starts in the cell (reads the checkpoint's buffers)",
     )
     p.add_argument("--key", type=int, default=0, help="random seed of the evaluation")
     return p
@@ -115,11 +115,10 @@ def main(argv: list[str] | None = None) -> int:
     pick = np.asarray(list(seeds))
     state = jax.tree.map(lambda x: x[pick], state)
     if args.labels:
-        if not isinstance(trainer.env, MazeTask):
-            print(
-                f"error: --labels needs a maze env (the table is by cell); {trainer.cfg.env} has none",
-                file=sys.stderr,
-            )
+        try:
+            labels.require_maze(trainer)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
             return 2
         _print_labels(trainer, state, pick, step, args.key)
     if args.episodes is not None or not (args.heatmap or args.video or args.labels):

@@ -37,14 +37,18 @@ class CellRow:
     start_success: float  # share of the forward trials from the fresh starts that end in the goal
 
 
+def require_maze(trainer) -> MazeTask:
+    """The trainer's env, or ValueError saying that the table needs a maze."""
+    if not isinstance(trainer.env, MazeTask):
+        raise ValueError(f"--labels needs a maze env (the table is by cell); {trainer.cfg.env} has none")
+    return trainer.env
+
+
 def cell_table(trainer, state, per_cell: int = 4096, trials: int = 50, seed: int = 0) -> list[CellRow]:
     """One seed's rows, the maze's free cells in reading order. ``state`` is that seed's TrainState
     with its forward buffer; C on the data is averaged over at most ``per_cell`` of each cell's
     transitions, and ``trials`` fresh starts per cell are tried; both are drawn with ``seed``."""
-    env = trainer.env
-    if not isinstance(env, MazeTask):
-        raise ValueError(f"--labels needs a maze env (the table is by cell); {trainer.cfg.env} has none")
-    maze = env.maze
+    maze = require_maze(trainer).maze
     buffer = state.forward_buffer
     size = int(buffer.size)
     rows = np.asarray(buffer.rows[:size])

@@ -88,11 +88,10 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     assert evaluate.main([str(tmp_path / "missing")]) == 2
     assert "neither a run directory" in capsys.readouterr().err
 
-    # The discriminator's data by maze cell, read from the checkpoint's forward buffer; a checkpoint
-    # saved without buffers is refused in one line.
-    assert evaluate.main([str(part), "--labels", "--seed-index", "1"]) == 0
-    out = capsys.readouterr().out
-    assert "seed 1 (ours)" in out and "trials since" in out and "SR uniform" not in out
+    # The discriminator's data by maze cell read the checkpoint's forward buffer (the table itself:
+    # tests/test_labels.py); a checkpoint saved without buffers is refused in one line.
+    _, with_buffers, _ = evaluate._load(part, None, buffers=True)
+    assert np.all(np.asarray(with_buffers.forward_buffer.size) > 0)
     bare = tmp_path / "bare"
     shutil.copytree(part, bare)
     mngr = checkpoint_lib.manager(bare, keep=3)

@@ -7,7 +7,7 @@ import pytest
 
 from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
-from arl_jax import labels
+from arl_jax import evaluate, labels
 from arl_jax.sac import Transition
 from arl_jax.trainer import Trainer
 
@@ -33,7 +33,7 @@ def _nearly_still(state):
     return state.replace(forward=state.forward.replace(actor_params=params))
 
 
-def test_cells_count_each_labelled_transition_where_it_lies():
+def test_cells_count_each_labelled_transition_where_it_lies(capsys):
     trainer = Trainer(config_lib.load("tiny"))
     maze = trainer.env.maze
     goal = maze.goal_cell
@@ -73,8 +73,14 @@ def test_cells_count_each_labelled_transition_where_it_lies():
     assert text.splitlines()[2].lstrip().startswith(str(goal))  # under two header lines, nearest first
     assert "never" in text
 
+    # The evaluate CLI's table: a header per seed, then these rows.
+    evaluate._print_labels(trainer, jax.tree.map(lambda x: x[None], state), np.asarray([0]), 700, 0)
+    out = capsys.readouterr().out
+    assert out.startswith("maze2d_1way seed 0 (ours), checkpoint step 700: 3 trials, 0 won\n")
+    assert text in out
+
 
 def test_cells_need_a_maze():
     trainer = Trainer(config_lib.load("tiny", ["env=dclaw_pose"]))
     with pytest.raises(ValueError, match="needs a maze env"):
-        labels.cell_table(trainer, trainer.init(jax.random.PRNGKey(0)))
+        labels.require_maze(trainer)
