@@ -1,5 +1,7 @@
 """The discriminator's data by maze cell (arl_jax.labels), on a forward buffer written by hand."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -33,7 +35,9 @@ def _nearly_still(state):
     return state.replace(forward=state.forward.replace(actor_params=params))
 
 
-def test_cells_count_each_labelled_transition_where_it_lies(capsys):
+def test_cells_count_each_labelled_transition_where_it_lies(capsys, monkeypatch):
+    # Few fresh trials per cell: one small rollout to compile, for the table and the CLI alike.
+    monkeypatch.setattr(labels, "cell_table", functools.partial(labels.cell_table, trials=4))
     trainer = Trainer(config_lib.load("tiny"))
     maze = trainer.env.maze
     goal = maze.goal_cell
@@ -41,7 +45,7 @@ def test_cells_count_each_labelled_transition_where_it_lies(capsys):
     gx, gy = maze.cell_xy(*goal)
     nx, ny = maze.cell_xy(*near)
     state = _write(
-        _nearly_still(trainer.init(jax.random.PRNGKey(0))),
+        _nearly_still(jax.tree.map(lambda x: x[0], trainer.init_all())),
         [
             ((nx + 0.2, ny), 0, False),  # trial 0 failed, passing the neighbour
             ((nx - 0.2, ny), 0, False),
