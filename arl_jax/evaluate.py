@@ -40,6 +40,11 @@ def _load(target: Path, seed_index: int | None, buffers: bool = False):
         raise checkpoint_lib.CheckpointError(
             f"--seed-index {seed_index} is out of range: the run has {trainer.n_seeds} seeds"
         )
+    if buffers:  # for the cell table, which only a maze has: refused before any buffer is read
+        try:
+            labels.require_maze(trainer)
+        except ValueError as e:
+            raise checkpoint_lib.CheckpointError(str(e)) from None
     template = jax.eval_shape(trainer.init_all)
     if step is None:  # the newest intact one; a named step is that step or an error
         skip = lambda message: print(f"skipped: {message}", file=sys.stderr)  # noqa: E731
@@ -115,11 +120,6 @@ def main(argv: list[str] | None = None) -> int:
     pick = np.asarray(list(seeds))
     state = jax.tree.map(lambda x: x[pick], state)
     if args.labels:
-        try:
-            labels.require_maze(trainer)
-        except ValueError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
         _print_labels(trainer, state, pick, step, args.key)
     if args.episodes is not None or not (args.heatmap or args.video or args.labels):
         _print_table(trainer, state, pick, step, args.episodes or 100, args.key)

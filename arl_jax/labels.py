@@ -59,30 +59,30 @@ def cell_table(trainer, state, per_cell: int = 4096, trials: int = 50, seed: int
     labelled = label >= 0  # the running trial's transitions have no outcome yet
     row_of, col_of = (np.asarray(x) for x in maze.cells_of(jnp.asarray(obs[:, :2])))
     finished = int(state.counters.trials)
-    prob = jax.jit(trainer.disc.prob)
     paths = maze.path_lengths()
     rng = np.random.default_rng(seed)
     cells = maze.free_cells
+    inside = [np.flatnonzero(labelled & (row_of == r) & (col_of == c)) for r, c in cells]
+    drawn = [i if i.size <= per_cell else rng.choice(i, per_cell, replace=False) for i in inside]
+    # C on every cell's drawn transitions in one call (one program, whatever the cells' sizes).
+    every = np.concatenate(drawn)
+    prob = np.asarray(trainer.disc.prob(state.disc, jnp.asarray(obs[every]), jnp.asarray(action[every])))
+    prob_of = np.split(prob, np.cumsum([d.size for d in drawn])[:-1])
     fresh = _fresh_trials(trainer, state, cells, trials, jax.random.PRNGKey(seed))
     start_c, start_won = jax.device_get(fresh)
-    table = []
-    for i, cell in enumerate(cells):
-        inside = np.flatnonzero(labelled & (row_of == cell[0]) & (col_of == cell[1]))
-        drawn = inside if inside.size <= per_cell else rng.choice(inside, per_cell, replace=False)
-        c = np.asarray(prob(state.disc, jnp.asarray(obs[drawn]), jnp.asarray(action[drawn])))
-        table.append(
-            CellRow(
-                cell=cell,
-                path=paths.get(cell, -1),
-                transitions=int(inside.size),
-                success_share=float(np.mean(label[inside] == 1)) if inside.size else float("nan"),
-                trials_since=finished - 1 - int(trial[inside].max()) if inside.size else -1,
-                disc_prob=float(np.mean(c)) if drawn.size else float("nan"),
-                start_disc_prob=float(start_c[i]),
-                start_success=float(start_won[i]),
-            )
+    return [
+        CellRow(
+            cell=cell,
+            path=paths.get(cell, -1),
+            transitions=int(here.size),
+            success_share=float(np.mean(label[here] == 1)) if here.size else float("nan"),
+            trials_since=finished - 1 - int(trial[here].max()) if here.size else -1,
+            disc_prob=float(np.mean(c)) if c.size else float("nan"),
+            start_disc_prob=float(start_c[i]),
+            start_success=float(start_won[i]),
         )
-    return table
+        for i, (cell, here, c) in enumerate(zip(cells, inside, prob_of, strict=True))
+    ]
 
 
 def _fresh_trials(trainer, state, cells, trials: int, key: jax.Array) -> tuple[jax.Array, jax.Array]:
