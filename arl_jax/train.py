@@ -132,6 +132,7 @@ def has_accelerator() -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line, called in-process: the caller's signal handlers are restored after it."""
     handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         return _main(argv)
@@ -184,4 +185,6 @@ def _main(argv: list[str] | None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # As a process, a stopped run keeps Ctrl-C ignored until it has exited: restoring the default
+    # handler would let a late Ctrl-C break into JAX's exit-time cleanup with a traceback.
+    sys.exit(_main(None))

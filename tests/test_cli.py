@@ -112,12 +112,15 @@ def test_ctrl_c_says_what_it_does_and_stops_in_seconds_and_saves_are_bounded_in_
     # Saved every 0.6 s of wall time (at chunk ends), although the step interval is a billion steps.
     steps = [int(p.name) for p in (run / "checkpoints").iterdir() if p.name.isdigit()]
     assert len(steps) >= 2 and all(s % 100 == 0 for s in steps)
-    # Two Ctrl-C in a row: the first says what it will do, the second quits cleanly, whether it came
-    # before or during the save, and no half-written checkpoint is left behind.
+    # Ctrl-C, then Ctrl-C held down: the first says what it will do, the next quits cleanly, whether
+    # it came before or during the save; later ones, up to and through the process's exit, print no
+    # traceback, and no half-written checkpoint is left behind.
     sent = time.time()
     proc.send_signal(signal.SIGINT)
     time.sleep(0.3)
-    proc.send_signal(signal.SIGINT)
+    while proc.poll() is None and time.time() - sent < 20:
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.02)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and time.time() - sent < 20 and "Traceback" not in err
     said = ("stopping after the chunk in flight (about", "a checkpoint is being written; the run stops")
