@@ -8,6 +8,7 @@ evaluation training logs); the cell table is :mod:`arl_jax.labels`'s.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from pathlib import Path
 
@@ -18,7 +19,7 @@ import numpy as np
 from arl_jax import checkpoint as checkpoint_lib
 from arl_jax import config as config_lib
 from arl_jax import labels
-from arl_jax.trainer import Trainer
+from arl_jax.trainer import Trainer, trainer_for
 
 
 def _load(target: Path, seed_index: int | None, buffers: bool = False):
@@ -35,7 +36,7 @@ def _load(target: Path, seed_index: int | None, buffers: bool = False):
         raise checkpoint_lib.CheckpointError(
             f"{run_dir} has no complete checkpoint{'' if step is None else f' at step {step}'}"
         )
-    trainer = Trainer(cfg)
+    trainer = trainer_for(cfg)
     if seed_index is not None and not 0 <= seed_index < trainer.n_seeds:
         raise checkpoint_lib.CheckpointError(
             f"--seed-index {seed_index} is out of range: the run has {trainer.n_seeds} seeds"
@@ -144,12 +145,23 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+@functools.lru_cache(maxsize=4)
+def _evaluation(trainer: Trainer, episodes: int):
+    """AS, SR and the critic's bias of every seed, jitted once per trainer (trainer_for) and size."""
+    return jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s, k, episodes)))
+
+
+@functools.lru_cache(maxsize=4)
+def _score_grid(trainer: Trainer):
+    return jax.jit(jax.vmap(trainer.curriculum_grid, (0, None, 0)))
+
+
 def _print_table(trainer: Trainer, state, pick, step: int, episodes: int, seed: int) -> None:
     """AS and SR per seed and as mean ± std, from uniform valid starts and the initial distribution,
     and the forward critic's Q at uniform starts with its bias against the Monte-Carlo return
     (a method column where the run trains several)."""
     keys = jax.random.split(jax.random.PRNGKey(seed), len(pick))
-    result = jax.device_get(jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s, k, episodes)))(state, keys))
+    result = jax.device_get(_evaluation(trainer, episodes)(state, keys))
     valid = {m: result[f"eval/{m}"] for m in ("avg_steps", "success_rate")}
     initial = {m: result[f"eval_deployed/{m}"] for m in ("avg_steps", "success_rate")}
     q, bias = result["eval/forward_q"], result["eval/forward_q_bias"]
@@ -238,9 +250,7 @@ def _heatmap(trainer, state, path: Path, step: int) -> None:
 
     probe, grid = trainer.env.probe_states()
     keys = jax.random.split(jax.random.PRNGKey(1), state.counters.env_steps.shape[0])
-    probs = np.asarray(jax.jit(jax.vmap(trainer.curriculum_grid, (0, None, 0)))(state, probe, keys)).mean(
-        axis=0
-    )
+    probs = np.asarray(_score_grid(trainer)(state, probe, keys)).mean(axis=0)
     field = np.full(grid["free"].shape, np.nan, np.float32)
     field[grid["free"]] = probs
     xs, ys = grid["x"], grid["y"]

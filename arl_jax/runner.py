@@ -7,6 +7,7 @@ to the host between chunks.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import signal
 import sys
@@ -26,7 +27,7 @@ from arl_jax.curriculum import group_labels
 from arl_jax.host import check_memory, reduce_chunk, versions
 from arl_jax.metric_log import MetricLog, TensorBoard, seed_rows
 from arl_jax.run_dir import RunDirectory
-from arl_jax.trainer import Trainer
+from arl_jax.trainer import Trainer, trainer_for
 
 EVAL_KEY_TAG = 0x5EED  # separates evaluation keys from training keys
 
@@ -116,7 +117,7 @@ def chunk_for(cfg: Config, step_s: float, target_s: float = CHUNK_TARGET_S) -> i
 def sized_for_this_machine(cfg: Config, resume: bool) -> tuple[Config, Trainer]:
     """The config and its trainer; on a CPU (``chunk_auto``), with chunks short enough that
     progress shows and a stop comes within seconds."""
-    trainer = Trainer(cfg)
+    trainer = trainer_for(cfg)
     if not cfg.chunk_auto or jax.default_backend() != "cpu" or resume:
         return cfg, trainer
     step_s = step_seconds_estimate(trainer)
@@ -129,7 +130,7 @@ def sized_for_this_machine(cfg: Config, resume: bool) -> tuple[Config, Trainer]:
         file=sys.stderr,
     )
     cfg = dataclasses.replace(cfg, chunk_steps=chunk)
-    return cfg, Trainer(cfg)
+    return cfg, trainer_for(cfg)
 
 
 def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool = False) -> Path:
@@ -167,6 +168,13 @@ class Programs:
         )
 
 
+@functools.lru_cache(maxsize=4)
+def programs_for(trainer: Trainer, mesh) -> Programs:
+    """The programs of ``trainer`` (one per config: trainer_for) on ``mesh``, jitted once a process,
+    so a later run of the config there reuses their traces."""
+    return Programs.of(trainer, mesh)
+
+
 class Run:
     """One training run's host loop: chunks, log steps, checkpoints, stops."""
 
@@ -191,7 +199,7 @@ class Run:
 
         self.eval_base = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), EVAL_KEY_TAG)
         self.seed_index = jnp.asarray(np.tile(np.arange(cfg.seeds), len(trainer.groups)))
-        self.programs = Programs.of(trainer, mesh)
+        self.programs = programs_for(trainer, mesh)
         self.log = MetricLog(run_dir.metrics)
         self.state = trainer.init_all(mesh)
         self.resume = resume

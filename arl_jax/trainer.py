@@ -10,6 +10,9 @@ kernel (``host.kernels_by_scope``).
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -207,8 +210,7 @@ class Trainer:
     def init_all(self, mesh: jax.sharding.Mesh | None = None) -> TrainState:
         """Seed-stacked TrainState of the whole program; with ``mesh``, built sharded along its
         seed axis (each device allocates only its own seeds' buffers)."""
-        out_shardings = None if mesh is None else seed_sharding(mesh)
-        init = jax.jit(jax.vmap(self.init), out_shardings=out_shardings)
+        init = _init_program(self, mesh)
         return init(self.seed_keys(), *self.seed_lambdas(), self.seed_methods())
 
     def init(self, key: jax.Array, lambda1=None, lambda2=None, method=0) -> TrainState:
@@ -573,3 +575,24 @@ class Trainer:
                 state.reset.actor_params, obs, keys
             )
         return self.disc.prob(state.disc, obs, actions)
+
+
+def trainer_for(cfg: Config) -> Trainer:
+    """The Trainer of ``cfg``, one per config in a process: the programs jitted over it are traced
+    once, so a second run, resume or evaluation of one config in a process (a notebook, a script of
+    runs, the tests) starts in seconds instead of tracing the physics and the learners again. Its
+    ``cfg`` names the buffer capacity the buffers allocate (at most ``steps``), as a resumed run's
+    pinned config does, so a run and its resume share one."""
+    allocated = min(cfg.buffer.capacity, cfg.steps)
+    return _trainer_for(dataclasses.replace(cfg, buffer=dataclasses.replace(cfg.buffer, capacity=allocated)))
+
+
+@functools.lru_cache(maxsize=4)
+def _trainer_for(cfg: Config) -> Trainer:
+    return Trainer(cfg)
+
+
+@functools.lru_cache(maxsize=8)
+def _init_program(trainer: Trainer, mesh: jax.sharding.Mesh | None):
+    out_shardings = None if mesh is None else seed_sharding(mesh)
+    return jax.jit(jax.vmap(trainer.init), out_shardings=out_shardings)

@@ -138,7 +138,7 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     assert err.count("\n") == 1 and "400" in err and "is corrupt" in err
     # Given the run, evaluate and resume use the newest intact checkpoint and say which they
     # skipped; the resume keeps the broken folder aside and saves anew.
-    assert evaluate.main([str(broken), "--episodes", "2"]) == 0
+    assert evaluate.main([str(broken), "--episodes", "4"]) == 0  # the first table's program again
     captured = capsys.readouterr()
     assert "checkpoint step 100" in captured.out
     assert captured.err.count("\n") == 1 and "skipped: checkpoint step 400" in captured.err

@@ -3,6 +3,7 @@ import subprocess
 import sys
 
 import pytest
+from stepping import metric_rows
 
 from arl_jax import config as config_lib
 from arl_jax import train
@@ -36,6 +37,14 @@ def test_cli_runs_the_tiny_config_and_writes_the_run_directory(tmp_path, capsys)
     assert "run directory" in capsys.readouterr().out
     # A second run into the same directory is refused rather than mixed in.
     assert train.main(["--config", "tiny", "--out", str(out), "--no-progress"]) == 2
+    # A second run of the config in this process reuses its programs, and repeats the first exactly.
+    from arl_jax import runner
+
+    hits = runner.programs_for.cache_info().hits
+    again = tmp_path / "again"
+    assert train.main(["--config", "tiny", "--out", str(again), "--no-progress", "--seeds", "2"]) == 0
+    assert runner.programs_for.cache_info().hits == hits + 1
+    assert metric_rows(again / "metrics.jsonl") == metric_rows(out / "metrics.jsonl")
 
 
 def test_cli_rejects_unknown_keys_and_envs(tmp_path, capsys):
@@ -94,6 +103,7 @@ def test_ctrl_c_says_what_it_does_and_stops_in_seconds_and_saves_are_bounded_in_
         "chunk_steps=100",
         "checkpoint.every=1000000000",
         "checkpoint.every_minutes=0.01",
+        "buffer.capacity=400",  # the buffers of TINY's 400 steps: its compiled programs serve
     ]
     argv = [
         sys.executable,
@@ -161,7 +171,7 @@ def test_chunks_that_would_take_long_on_this_machine_are_shortened(monkeypatch, 
     # In a run: announced, and the run directory records the chunk it used.
     monkeypatch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
     out = tmp_path / "run"
-    argv = ["--config", "tiny", "--set", "chunk_auto=true", "--set", "eval_every=100", "--steps", "100"]
+    argv = ["--config", "tiny", "--set", "chunk_auto=true"]  # its programs but the chunk are TINY's
     assert train.main([*argv, "--out", str(out), "--no-progress"]) == 0
     assert "chunks of 5 steps instead of 100" in capsys.readouterr().err
     assert json.loads((out / "config.json").read_text())["config"]["chunk_steps"] == 5
