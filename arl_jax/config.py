@@ -339,8 +339,11 @@ def saved_run(run_dir: Path) -> tuple[Config, Config]:
         raise ConfigError(f"{run_dir} is not a run directory (no config.json)")
     meta = json.loads(path.read_text())
     saved = from_dict(meta["config"])
-    capacity = meta["derived"]["buffer_capacity"]
-    return saved, dataclasses.replace(saved, buffer=dataclasses.replace(saved.buffer, capacity=capacity))
+    return saved, with_buffer_capacity(saved, meta["derived"]["buffer_capacity"])
+
+
+def with_buffer_capacity(cfg: Config, capacity: int) -> Config:
+    return dataclasses.replace(cfg, buffer=dataclasses.replace(cfg.buffer, capacity=capacity))
 
 
 def to_dict(cfg: Config) -> dict[str, Any]:
@@ -484,10 +487,15 @@ def shape_differences(old: Config, new: Config) -> list[str]:
     ]
 
 
+def buffer_capacity(cfg: Config) -> int:
+    """Transitions each buffer of a seed allocates: no more than the run has steps."""
+    return min(cfg.buffer.capacity, cfg.steps)
+
+
 def derived(cfg: Config, max_episode_steps: int) -> Derived:
     c = cfg.curriculum
     forward_steps = c.forward_steps or max_episode_steps
-    capacity = min(cfg.buffer.capacity, cfg.steps)
+    capacity = buffer_capacity(cfg)
     if capacity < forward_steps:
         raise ConfigError(
             f"buffer.capacity ({cfg.buffer.capacity}) and steps ({cfg.steps}) must be at least "

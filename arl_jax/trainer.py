@@ -10,7 +10,6 @@ kernel (``host.kernels_by_scope``).
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import jax
@@ -19,7 +18,7 @@ from flax import struct
 
 import envs
 from arl_jax import buffer as buffer_lib
-from arl_jax.config import Config, derived
+from arl_jax.config import Config, buffer_capacity, derived, with_buffer_capacity
 from arl_jax.curriculum import FORWARD, RESET, Curriculum, Group, Limits, Methods, Signals, program_groups
 from arl_jax.discriminator import Discriminator, DiscriminatorState
 from arl_jax.rnd import RND, RNDState
@@ -583,8 +582,7 @@ def trainer_for(cfg: Config) -> Trainer:
     runs, the tests) starts in seconds instead of tracing the physics and the learners again. Its
     ``cfg`` names the buffer capacity the buffers allocate (at most ``steps``), as a resumed run's
     pinned config does, so a run and its resume share one."""
-    allocated = min(cfg.buffer.capacity, cfg.steps)
-    return _trainer_for(dataclasses.replace(cfg, buffer=dataclasses.replace(cfg.buffer, capacity=allocated)))
+    return _trainer_for(with_buffer_capacity(cfg, buffer_capacity(cfg)))
 
 
 @functools.lru_cache(maxsize=4)
