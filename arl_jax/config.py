@@ -331,13 +331,32 @@ def from_dict(data: dict[str, Any]) -> Config:
     return cfg
 
 
-def saved_run(run_dir: Path) -> tuple[Config, Config]:
-    """A run directory's saved config, and the same with ``buffer.capacity`` pinned to the buffers
-    it allocated (so restoring with more steps never grows them). ConfigError if it is no run."""
+# On 2026-12-18 the point-mass mazes took Table II's scale under the paper's names; the layouts runs
+# had used until then went on as these envs. A run written before has no layout in its meta's env.
+RENAMED_ENVS = {
+    "maze2d_1way": "maze2d_1way_long",
+    "maze2d_2way": "maze2d_2way_long",
+    "maze2d_4way": "maze2d_4way_long",
+}
+
+
+def read_meta(run_dir: Path) -> dict:
+    """A run directory's config.json, with a run from before the maze resize (no layout recorded)
+    pointed at the env it actually trained on. ConfigError if it is no run."""
     path = Path(run_dir) / "config.json"
     if not path.is_file():
         raise ConfigError(f"{run_dir} is not a run directory (no config.json)")
     meta = json.loads(path.read_text())
+    env = meta["config"].get("env", Config.env)
+    if env in RENAMED_ENVS and "layout" not in meta.get("env", {}):
+        meta["config"] = {**meta["config"], "env": RENAMED_ENVS[env]}
+    return meta
+
+
+def saved_run(run_dir: Path) -> tuple[Config, Config]:
+    """A run directory's saved config, and the same with ``buffer.capacity`` pinned to the buffers
+    it allocated (so restoring with more steps never grows them). ConfigError if it is no run."""
+    meta = read_meta(run_dir)
     saved = from_dict(meta["config"])
     return saved, with_buffer_capacity(saved, meta["derived"]["buffer_capacity"])
 

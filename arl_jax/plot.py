@@ -33,6 +33,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from arl_jax.config import read_meta  # noqa: E402
 from arl_jax.metrics_file import read_lines  # noqa: E402
 
 CURVES = [
@@ -64,7 +65,7 @@ def load_run(run_dir: Path) -> tuple[dict, list[dict]]:
     config_path, metrics_path = run_dir / "config.json", run_dir / "metrics.jsonl"
     if not config_path.is_file() or not metrics_path.is_file():
         raise RunError(f"{run_dir} is not a run directory (needs config.json and metrics.jsonl)")
-    meta = json.loads(config_path.read_text())
+    meta = read_meta(run_dir)
     lines, torn = read_lines(metrics_path)
     if torn:
         print(f"warning: {metrics_path}: skipped a torn last line (cut off mid-write)", file=sys.stderr)

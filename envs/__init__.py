@@ -33,7 +33,12 @@ _REGISTRY: dict[str, Callable[[], Env]] = {
     "maze2d_1way": lambda: Maze2d("1way"),
     "maze2d_2way": lambda: Maze2d("2way"),
     "maze2d_4way": lambda: Maze2d("4way"),
-    "antmaze_4way": lambda: AntMaze("4way"),
+    "maze2d_1way_long": lambda: Maze2d("1way_long"),
+    "maze2d_2way_long": lambda: Maze2d("2way_long"),
+    "maze2d_4way_long": lambda: Maze2d("4way_long"),
+    # The ant's maze stays the one it always had: at the ant's speed it is within 1.2x of Table II's
+    # scale (benchmarks/maze_scale.py --ant), where the point mass's old 4way was 1.6x.
+    "antmaze_4way": lambda: AntMaze("4way_long", name="antmaze_4way"),
     "dclaw_pose": DClawPose,
     "dclaw_turn": DClawTurn,
 }

@@ -154,8 +154,8 @@ class AntMaze(MazeTask):
     camera_elevation = -75.0  # slightly tilted, so the legs show
     probe_resolution = 0.4
 
-    def __init__(self, layout: str):
-        super().__init__("antmaze", layout, scale=CELL_SIZE, model_xml=ant_maze_xml)
+    def __init__(self, layout: str | tuple[str, ...], name: str | None = None):
+        super().__init__("antmaze", layout, scale=CELL_SIZE, model_xml=ant_maze_xml, name=name)
 
     def _observe(self, data: mjx.Data) -> jax.Array:
         return jnp.concatenate([data.qpos[:15], data.qvel[:14]]).astype(jnp.float32)

@@ -25,7 +25,39 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "#OOO#",
         "#####",
     ),
+    # Sized to Table II (the paper names maze2d-1way/2way/4way-v1 but gives no layout): a controller
+    # that follows the shortest path at full thrust needs 0.65-1.0 of Table II's OracleRL steps
+    # from uniform starts (benchmarks/maze_scale.py; the README's scale table).
+    # One route of 8 cells, the far end 7 cells from the goal.
     "1way": (
+        "######",
+        "#G...#",
+        "####.#",
+        "##...#",
+        "######",
+    ),
+    # Two routes: a ring of 8 cells, the goal in its bottom-left corner (the paper's Fig. 5 puts it
+    # at normalised (0.1, 0.1)), the far corner 4 cells away either way round.
+    "2way": (
+        "#####",
+        "#...#",
+        "#.#.#",
+        "#G..#",
+        "#####",
+    ),
+    # Four routes: four arms of 2 cells spreading from the goal in the middle.
+    "4way": (
+        "#######",
+        "###.###",
+        "###.###",
+        "#..G..#",
+        "###.###",
+        "###.###",
+        "#######",
+    ),
+    # The layouts every result before 2026-12-18 was made on, named maze2d_*_way until then:
+    # 1.6-2x Table II's scale, kept as harder tasks.
+    "1way_long": (
         "#######",
         "#G....#",
         "#####.#",
@@ -34,7 +66,7 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "#.....#",
         "#######",
     ),
-    "2way": (
+    "2way_long": (
         "#######",
         "#G....#",
         "#.###.#",
@@ -42,7 +74,7 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "#.....#",
         "#######",
     ),
-    "4way": (
+    "4way_long": (
         "#######",
         "#.....#",
         "#.#O#.#",
@@ -118,13 +150,37 @@ class Maze:
         dist = {self.goal_cell: 0}
         queue = collections.deque([self.goal_cell])
         while queue:
-            r, c = queue.popleft()
-            for nr, nc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
-                inside = 0 <= nr < self.n_rows and 0 <= nc < self.n_cols
-                if inside and not self.is_wall(nr, nc) and (nr, nc) not in dist:
-                    dist[(nr, nc)] = dist[(r, c)] + 1
-                    queue.append((nr, nc))
+            here = queue.popleft()
+            for there in self.neighbours(here):
+                if there not in dist:
+                    dist[there] = dist[here] + 1
+                    queue.append(there)
         return dist
+
+    def neighbours(self, cell: tuple[int, int]) -> list[tuple[int, int]]:
+        """The free cells next to ``cell`` (up, down, left, right)."""
+        r, c = cell
+        candidates = ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1))
+        return [
+            (nr, nc)
+            for nr, nc in candidates
+            if 0 <= nr < self.n_rows and 0 <= nc < self.n_cols and not self.is_wall(nr, nc)
+        ]
+
+    @property
+    def goal_routes(self) -> int:
+        """How many directions the goal cell is entered from: its free neighbours."""
+        return len(self.neighbours(self.goal_cell))
+
+    def shortest_path_count(self, cell: tuple[int, int]) -> int:
+        """How many distinct shortest paths lead from ``cell`` to the goal (2 across a ring)."""
+        lengths = self.path_lengths()
+        counts = {self.goal_cell: 1}
+        for here in sorted(lengths, key=lengths.get)[1:]:
+            counts[here] = sum(
+                counts[n] for n in self.neighbours(here) if lengths.get(n) == lengths[here] - 1
+            )
+        return counts[cell]
 
     @property
     def farthest_cell(self) -> tuple[int, int]:

@@ -99,8 +99,8 @@ class Maze2d(MazeTask):
     max_episode_steps = 500
     n_substeps = 1
 
-    def __init__(self, layout: str):
-        super().__init__("maze2d", layout, scale=1.0, model_xml=point_mass_xml)
+    def __init__(self, layout: str | tuple[str, ...], name: str | None = None):
+        super().__init__("maze2d", layout, scale=1.0, model_xml=point_mass_xml, name=name)
 
     def _post_physics(self, data: mjx.Data) -> mjx.Data:
         return data.replace(qvel=jnp.clip(data.qvel, -MAX_SPEED, MAX_SPEED))

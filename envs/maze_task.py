@@ -27,11 +27,24 @@ class MazeTask(Env):
     camera_elevation: float = -90.0  # degrees; -90 looks straight down
     probe_resolution: float = 0.1  # metres between probe states
 
-    def __init__(self, prefix: str, layout: str, scale: float, model_xml: Callable[..., str]):
-        if layout not in LAYOUTS:
+    def __init__(
+        self,
+        prefix: str,
+        layout: str | tuple[str, ...],
+        scale: float,
+        model_xml: Callable[..., str],
+        name: str | None = None,
+    ):
+        """``layout``: a name in ``LAYOUTS``, or the rows of a layout of one's own. ``name``: the
+        env's name, by default ``{prefix}_{layout}`` (``{prefix}_custom`` for one's own rows)."""
+        if isinstance(layout, tuple):
+            rows, default_name = layout, f"{prefix}_custom"
+        elif layout in LAYOUTS:
+            rows, default_name = LAYOUTS[layout], f"{prefix}_{layout}"
+        else:
             raise ValueError(f"unknown maze layout {layout!r}; valid: {sorted(LAYOUTS)}")
-        self.name = f"{prefix}_{layout}"
-        self.maze = Maze(LAYOUTS[layout], scale=scale)
+        self.name = name or default_name
+        self.maze = Maze(rows, scale=scale)
         self._model_xml = model_xml
         super().__init__(model_xml(self.maze))
         self.goal_xy = jnp.asarray(self.maze.goal_xy)
@@ -46,6 +59,9 @@ class MazeTask(Env):
 
     def in_initial_region(self, state: EnvState) -> jax.Array:
         return jnp.linalg.norm(state.obs[..., :2] - self.initial_xy, axis=-1) <= SUCCESS_RADIUS
+
+    def describe(self) -> dict:
+        return {**super().describe(), "layout": list(self.maze.layout), "cell_size": self.maze.scale}
 
     def probe_states(self) -> tuple[EnvState, dict]:
         """The agent at rest on a grid over the free cells, and the grid (for curriculum figures)."""

@@ -84,11 +84,31 @@ def test_gpu_kernels_compiles_the_training_chunk_for_a_given_device_and_counts_e
 
 
 def test_maze_scale_drives_the_ball_to_the_goal_and_says_how_long_it_took(capsys):
-    assert maze_scale.main(["--env", "maze2d_umaze", "--episodes", "16"]) == 0
+    assert maze_scale.main(["--env", "maze2d_1way", "--episodes", "100"]) == 0
     (row,) = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
-    # The shortest-path controller reaches the goal from every start, in far fewer steps than the
-    # horizon; the random policy from the far end of the U's one route rarely does.
-    assert row["controller_sr"] == 1.0 and 20 < row["controller_as"] < 150
-    assert row["random_from_initial_reach"] < 0.5 and row["initial_cell_distance"] == 6
-    assert maze_scale.main(["--env", "antmaze_4way"]) == 2
-    assert "not a point-mass maze" in capsys.readouterr().err
+    # The shortest-path controller reaches the goal from every start, in 0.65-1.0 of Table II's
+    # OracleRL steps (the maze is sized to the paper's: a learned policy is a little slower); the
+    # random policy from the far end of the one route, 7 cells away, rarely gets there.
+    assert row["controller_sr"] == 1.0 and 0.65 <= row["ratio_to_paper"] <= 1.0, row
+    assert row["random_from_initial_reach"] < 0.5 and row["initial_cell_distance"] == 7
+    assert maze_scale.main(["--env", "dclaw_pose"]) == 2
+    assert "not a maze" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # as the 1way's check above, for the other two Table II mazes
+@pytest.mark.parametrize("name", ["maze2d_2way", "maze2d_4way"])
+def test_each_table2_maze_is_sized_to_table2(name, capsys):
+    assert maze_scale.main(["--env", name, "--episodes", "200"]) == 0
+    (row,) = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
+    assert row["controller_sr"] == 1.0
+    assert 0.65 <= row["ratio_to_paper"] <= 1.0, row
+
+
+@pytest.mark.slow  # the ant's gait search: a few minutes at its defaults, about a minute here
+def test_the_ant_gait_search_finds_a_gait_that_walks(capsys):
+    argv = ["--env", "antmaze_4way", "--gait-candidates", "32", "--gait-rounds", "1"]
+    assert maze_scale.main(argv) == 0
+    (row,) = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
+    # Some gait of 32 moves the upright ant at a walking pace, and the maze's routes are metres long.
+    assert 0.1 < row["gait_speed_m_per_s"] < 5.0 and 5.0 < row["mean_route_m"] < 20.0
+    assert row["scale_as"] == pytest.approx(row["mean_route_m"] / (row["gait_speed_m_per_s"] * 0.05))

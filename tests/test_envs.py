@@ -8,6 +8,7 @@ import envs
 from envs.maze import LAYOUTS, Maze
 
 MAZES = ["maze2d_umaze", "maze2d_1way", "maze2d_2way", "maze2d_4way"]
+LONG_MAZES = ["maze2d_1way_long", "maze2d_2way_long", "maze2d_4way_long"]  # the layouts before 2026-12-18
 
 
 @pytest.mark.parametrize(
@@ -32,7 +33,7 @@ def test_random_actions_stay_finite_and_under_the_speed_limit(name):
     assert bool(jnp.all(jax.vmap(env.is_finite)(state)))
 
 
-@pytest.mark.parametrize("name", MAZES)
+@pytest.mark.parametrize("name", MAZES + [pytest.param(m, marks=pytest.mark.slow) for m in LONG_MAZES])
 def test_ball_never_enters_a_wall_under_full_action(name):
     env = envs.make(name)
     n = 32
@@ -65,7 +66,7 @@ def wall_distance(maze, xy):
 
 
 def test_wall_stops_the_ball():
-    env = envs.make("maze2d_1way")
+    env = envs.make("maze2d_1way_long")
     state = env.at_rest(jnp.array([5.0, 1.0]))  # bottom-right free cell; wall at x >= 5.5
     step = jax.jit(env.step)
     for _ in range(300):
@@ -101,18 +102,38 @@ def test_uniform_valid_states_cover_free_cells(name):
     assert counts.min() > 0.4 * expected and counts.max() < 1.8 * expected
 
 
+# layout: free cells, routes into the goal, goal cell, farthest cell, its path length and how many
+# shortest paths lead from it (the layouts as the env parses them)
+ROUTES = {
+    "1way": (8, 1, (1, 1), (3, 2), 7, 1),  # one corridor
+    "2way": (8, 2, (3, 1), (1, 3), 4, 2),  # a ring: the far corner is 4 cells away either way round
+    "4way": (9, 4, (3, 3), (1, 3), 2, 1),  # four arms of 2 cells; the arm ends tie: the top one
+    "umaze": (7, 1, (1, 1), (3, 1), 6, 1),  # D4RL's U-maze
+    "1way_long": (17, 1, (1, 1), (5, 5), 16, 1),
+    "2way_long": (14, 2, (1, 1), (4, 5), 7, 2),
+    "4way_long": (21, 4, (3, 3), (1, 1), 4, 2),  # four corners tie: first in reading order
+}
+
+
+@pytest.mark.parametrize("layout", sorted(ROUTES))
+def test_layout_routes_and_path_lengths(layout):
+    maze = Maze(LAYOUTS[layout])
+    cells, routes, goal, farthest, length, paths = ROUTES[layout]
+    assert (len(maze.free_cells), maze.goal_routes, maze.goal_cell, maze.farthest_cell) == (
+        cells,
+        routes,
+        goal,
+        farthest,
+    )
+    assert (maze.path_lengths()[farthest], maze.shortest_path_count(farthest)) == (length, paths)
+    assert set(maze.path_lengths()) == set(maze.free_cells)  # every free cell reaches the goal
+
+
 def test_initial_state_is_the_farthest_cell():
-    maze = Maze(LAYOUTS["1way"])
-    assert maze.goal_cell == (1, 1)
-    assert maze.farthest_cell == (5, 5)
-    assert maze.path_lengths()[(5, 5)] == 16
-    assert Maze(LAYOUTS["4way"]).farthest_cell == (1, 1)  # four corners tie: first in reading order
-    umaze = Maze(LAYOUTS["umaze"])  # D4RL's U-maze: the far end of its one route, 6 cells away
-    assert (umaze.goal_cell, umaze.farthest_cell, umaze.path_lengths()[(3, 1)]) == ((1, 1), (3, 1), 6)
     env = envs.make("maze2d_1way")
     states = jax.vmap(env.sample_initial_state)(jax.random.split(jax.random.PRNGKey(5), 100))
     xy = np.asarray(states.obs[:, :2])
-    assert np.abs(xy - env.maze.cell_xy(5, 5)).max() <= 0.1 + 1e-6
+    assert np.abs(xy - env.maze.cell_xy(3, 2)).max() <= 0.1 + 1e-6
     assert xy.std(axis=0).min() > 0.02  # noise is applied
 
 
@@ -137,7 +158,7 @@ def test_mjx_matches_c_mujoco_with_contacts():
     start; D4RL's settings): maze2d's one iteration from the unconstrained acceleration lands on
     the converged answer (from the warm start it did not: 0.02 m mean error, 2.6 m worst, over 64
     bang-bang rollouts of 300 steps on 4way, against 1.2e-4 and 0.04 m now)."""
-    env = envs.make("maze2d_1way")
+    env = envs.make("maze2d_1way_long")
     converged = env.xml.replace('iterations="1" ls_iterations="1"', 'iterations="100" ls_iterations="50"')
     model = mujoco.MjModel.from_xml_string(converged.replace(' warmstart="disable"', ""))
     data = mujoco.MjData(model)
@@ -162,10 +183,10 @@ def test_mjx_matches_c_mujoco_with_contacts():
 def test_one_line_search_step_gives_exactly_what_more_would():
     """From the unconstrained acceleration (no warm start) the point mass's line search never
     needs a second step (why maze2d sets ls_iterations=1: under vmap MJX runs every allowed one)."""
-    env = envs.make("maze2d_4way")
+    env = envs.make("maze2d_4way_long")
     more = mujoco.MjModel.from_xml_string(env.xml.replace('ls_iterations="1"', 'ls_iterations="4"'))
     assert more.opt.ls_iterations == 4 and env.mj_model.opt.ls_iterations == 1
-    more_env = envs.make("maze2d_4way")
+    more_env = envs.make("maze2d_4way_long")
     more_env.mjx_model = mujoco.mjx.put_model(more)
     n, steps = 64, 300
     start = jax.vmap(env.sample_valid_state)(jax.random.split(jax.random.PRNGKey(4), n))
