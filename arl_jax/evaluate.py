@@ -19,6 +19,7 @@ import numpy as np
 from arl_jax import checkpoint as checkpoint_lib
 from arl_jax import config as config_lib
 from arl_jax import labels
+from arl_jax.paths import unwritable_file
 from arl_jax.trainer import Trainer, trainer_for
 
 
@@ -109,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.video and args.video.suffix.lower() != ".mp4":
         p.error("--video must name an .mp4 file")
     for path in (args.heatmap, args.video):
-        if path is not None and (why := _unwritable(path)):
+        if path is not None and (why := unwritable_file(path)):
             print(f"error: {why}", file=sys.stderr)
             return 2
     try:
@@ -117,6 +118,9 @@ def main(argv: list[str] | None = None) -> int:
     except checkpoint_lib.CheckpointError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    for path in (args.heatmap, args.video):
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
     seeds = range(trainer.n_seeds) if args.seed_index is None else [args.seed_index]
     pick = np.asarray(list(seeds))
     state = jax.tree.map(lambda x: x[pick], state)
@@ -262,20 +266,6 @@ def _heatmap(trainer, state, path: Path, step: int) -> None:
     ax.set_title(f"{trainer.cfg.env}: C(s, a), a ~ pi_r, step {step:,}")
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def _unwritable(path: Path) -> str | None:
-    """Why a file cannot be written at ``path``, or None; checked before anything is computed."""
-    existed = path.exists()
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "ab"):
-            pass
-    except OSError as e:
-        return f"cannot write {path}: {e.strerror or e}"
-    if not existed:
-        path.unlink()
-    return None
 
 
 if __name__ == "__main__":

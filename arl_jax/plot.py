@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 
 from arl_jax.config import read_meta  # noqa: E402
 from arl_jax.metrics_file import read_lines  # noqa: E402
+from arl_jax.paths import unwritable_folder  # noqa: E402
 
 CURVES = [
     ("eval/success_rate", "success rate (SR)", "fraction of {episodes} uniform starts per seed"),
@@ -316,8 +317,11 @@ def table2(table: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_curriculum(run_dir: Path, meta: dict, path: Path, group: int = 0, panels: int = 4) -> bool:
-    """C over the maze at ``panels`` eval steps, for the seeds of range ``group``."""
+def plot_curriculum(
+    run_dir: Path, meta: dict, path: Path, group: int = 0, panels: int = 4, seed: int | None = None
+) -> bool:
+    """C over the maze at ``panels`` eval steps: the mean over the seeds of range ``group``, or that
+    group's seed ``seed`` alone; the goal and the initial state marked where the grid has them."""
     grid_dir = run_dir / "curriculum_grid"
     files = sorted(grid_dir.glob("step_*.npy"))
     if not (grid_dir / "grid.npz").is_file() or not files:
@@ -331,7 +335,8 @@ def plot_curriculum(run_dir: Path, meta: dict, path: Path, group: int = 0, panel
     fig, axes = plt.subplots(1, len(chosen), figsize=(4 * len(chosen) + 1, 4), squeeze=False)
     image = None
     for ax, file in zip(axes[0], chosen, strict=True):
-        probs = np.load(file).astype(np.float32)[group * seeds : (group + 1) * seeds].mean(axis=0)
+        probs = np.load(file).astype(np.float32)[group * seeds : (group + 1) * seeds]
+        probs = probs.mean(axis=0) if seed is None else probs[seed]
         field = np.full(free.shape, np.nan, np.float32)
         field[free] = probs
         extent = (xs[0], xs[-1], ys[0], ys[-1])
@@ -346,16 +351,21 @@ def plot_curriculum(run_dir: Path, meta: dict, path: Path, group: int = 0, panel
                 alpha=0.45,
                 cmap=matplotlib.colors.ListedColormap(["white"]),
             )
+        if "goal" in grid:  # a maze: the goal and ResetRL's and LNT's initial state
+            ax.plot(*grid["goal"], marker="*", color="red", markersize=13, linestyle="none", label="goal")
+            ax.plot(
+                *grid["initial"], marker="X", color="orange", markersize=10, linestyle="none", label="initial"
+            )
         ax.set_title(f"step {int(file.stem.split('_')[1]):,}")
         ax.set_xlabel(str(grid["x_label"]) if "x_label" in grid else "x (m)")
-        ax.set_aspect("auto")
+        ax.set_aspect("equal" if "goal" in grid else "auto")
     # One y label: the panels share their axes, and a label on each runs into its neighbour's ticks.
     axes[0][0].set_ylabel(str(grid["y_label"]) if "y_label" in grid else "y (m)")
+    if "goal" in grid:
+        axes[0][0].legend(loc="upper left", fontsize=7, framealpha=0.6)
     band = "no band (none)" if lambda1 is None else f"whitened: allowed band {lambda1} <= C <= {lambda2}"
-    fig.suptitle(
-        f"{meta['config']['env']} ({methods_of(meta)[group]}): C(s, a), a ~ pi_r, mean over {seeds} "
-        f"seeds; {band}"
-    )
+    which = f"mean over {seeds} seeds" if seed is None else f"seed {seed} of {seeds}"
+    fig.suptitle(f"{meta['config']['env']} ({methods_of(meta)[group]}): C(s, a), a ~ pi_r, {which}; {band}")
     fig.colorbar(image, ax=axes[0].tolist(), label="success probability C(s, a)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -373,17 +383,30 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--max-step", type=int, help="use rows up to this env step only (compare runs at equal steps)"
     )
+    p.add_argument(
+        "--curriculum-seed",
+        type=int,
+        metavar="I",
+        help="curriculum figures of seed I alone (default: the mean over each group's seeds)",
+    )
     args = p.parse_args(argv)
     try:
         runs = [load_run(r) for r in args.runs]
     except RunError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    fewest = min(meta["config"]["seeds"] for meta, _ in runs)
+    if args.curriculum_seed is not None and not 0 <= args.curriculum_seed < fewest:
+        print(f"error: --curriculum-seed must lie in [0, {fewest}) (seeds per group)", file=sys.stderr)
+        return 2
+    out = args.out or args.runs[0].parent / "plots"
+    if problem := unwritable_folder(out):
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
     name_repeated_methods(args.runs, runs)
     if args.max_step is not None:
         runs = [(meta, [r for r in rows if r["step"] <= args.max_step]) for meta, rows in runs]
-    out = args.out or args.runs[0].parent / "plots"
-    out.mkdir(parents=True, exist_ok=True)
     plot_curves(runs, out / "curves.png")
     plot_diagnostics(runs, out / "diagnostics.png")
     (out / "diagnostics.md").write_text(diagnostics_table(runs))
@@ -405,7 +428,7 @@ def main(argv: list[str] | None = None) -> int:
             suffix = f"_{methods[group]}" if len(set(methods)) > 1 else ""
             suffix += f"_{ranges[group].replace('/', '-')}" if methods.count(methods[group]) > 1 else ""
             path = out / f"curriculum_{run_dir.name}{suffix}.png"
-            if plot_curriculum(run_dir, meta, path, group):
+            if plot_curriculum(run_dir, meta, path, group, seed=args.curriculum_seed):
                 made.append(path)
     print("\n".join(str(m) for m in made))
     return 0

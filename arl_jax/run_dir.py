@@ -4,6 +4,7 @@ rows kept on resume."""
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import numpy as np
 
 from arl_jax import metrics_file
 from arl_jax.config import ConfigError
+from arl_jax.paths import unwritable_folder
 
 
 class RunDirectory:
@@ -21,8 +23,15 @@ class RunDirectory:
         self.metrics = self.path / "metrics.jsonl"
         self.grid = self.path / "curriculum_grid"
 
-    def ensure_writable(self) -> None:
-        """Create the folder and check that files can be written in it: before anything compiles."""
+    def check_writable(self) -> None:
+        """ConfigError naming the cause if the folder cannot be made or written; creates nothing."""
+        if problem := unwritable_folder(self.path):
+            raise ConfigError(problem.replace("the folder", "the run directory", 1))
+
+    def create(self) -> set[str] | None:
+        """Make the folder (before anything compiles); returns the names already in it, None if it is
+        new, for :meth:`remove_new`."""
+        existing = {p.name for p in self.path.iterdir()} if self.path.is_dir() else None
         try:
             self.path.mkdir(parents=True, exist_ok=True)
             probe = self.path / ".write-test"
@@ -30,12 +39,34 @@ class RunDirectory:
             probe.unlink()
         except OSError as e:
             raise ConfigError(f"cannot write the run directory {self.path}: {e.strerror or e}") from None
+        return existing
+
+    def remove_new(self, existing: set[str] | None) -> None:
+        """Remove what this run made: the whole folder if it was new, else the entries not in
+        ``existing``."""
+        if existing is None:
+            shutil.rmtree(self.path, ignore_errors=True)
+            return
+        for entry in self.path.iterdir() if self.path.is_dir() else ():
+            if entry.name not in existing:
+                shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
+
+    def has_checkpoint(self) -> bool:
+        folder = self.path / "checkpoints"
+        return folder.is_dir() and any(p.name.isdigit() for p in folder.iterdir())
 
     def refuse_existing_run(self) -> None:
-        if self.metrics.exists() and self.metrics.stat().st_size:
-            raise ConfigError(
-                f"{self.path} already holds a run (metrics.jsonl); choose another --out or --resume it"
-            )
+        """A folder holding a run is refused, unless that run never trained (no checkpoint, and no
+        row after step 0: a run killed before its first chunk), which is started over."""
+        if not (self.metrics.exists() and self.metrics.stat().st_size):
+            return
+        lines, _ = metrics_file.read_lines(self.metrics)
+        if not self.has_checkpoint() and all(json.loads(line)["step"] == 0 for line in lines):
+            self.metrics.unlink()
+            return
+        raise ConfigError(
+            f"{self.path} already holds a run (metrics.jsonl); choose another --out or --resume it"
+        )
 
     def write_meta(self, meta: dict, grid: dict) -> None:
         """config.json, and the probe grid the curriculum figures are drawn on."""
@@ -46,12 +77,12 @@ class RunDirectory:
     def save_grid_probs(self, step: int, probs: np.ndarray) -> None:
         np.save(self.grid / f"step_{step:010d}.npy", probs.astype(np.float16))
 
-    def truncate_rows(self, after_step: int) -> None:
+    def truncate_rows(self, after_step: int) -> int:
         """Drop metric rows logged after ``after_step`` (written after the checkpoint a run resumes
         from) and the rows a stop wrote (the resumed run logs that interval in full at its next log
-        step); a torn last line is dropped with a warning."""
+        step); a torn last line is dropped with a warning. Returns how many rows were dropped."""
         if not self.metrics.exists():
-            return
+            return 0
         lines, torn = metrics_file.read_lines(self.metrics)
         if torn:
             print(
@@ -64,3 +95,4 @@ class RunDirectory:
             if (row := json.loads(line))["step"] <= after_step and not row.get("stopped")
         ]
         self.metrics.write_text("".join(line + "\n" for line in kept))
+        return len(lines) - len(kept)

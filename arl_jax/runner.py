@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
 import signal
 import sys
 import time
@@ -32,38 +33,74 @@ from arl_jax.trainer import Trainer, trainer_for
 EVAL_KEY_TAG = 0x5EED  # separates evaluation keys from training keys
 
 
-class StopRequest:
-    """Ctrl-C or SIGTERM asks the loop to stop after the chunk in flight; it says at once what will
-    happen. A second Ctrl-C quits without saving, except while a checkpoint is written: that one
-    finishes first (a half-written one helps nobody).
+class Stopped(KeyboardInterrupt):
+    """The run stopped on a signal (``signum``: SIGINT for Ctrl-C, or SIGTERM)."""
 
-    A flag rather than an exception, so the state donated to the running chunk is never lost.
+    def __init__(self, signum: int = signal.SIGINT):
+        super().__init__(signum)
+        self.signum = signum
+
+
+class StopRequest:
+    """Ctrl-C or SIGTERM asks the run to stop: before training starts (tracing, compiling, the
+    step-0 evaluation) it ends with nothing saved, later after the chunk in flight, which is then
+    saved and evaluated. It says at once which. A second signal quits without saving, except while
+    a checkpoint is written: that one finishes first (a half-written one helps nobody).
+
+    A flag rather than an exception, so the state donated to the running chunk is never lost, and
+    no exception unwinds through XLA while it compiles. ``hard_quit`` (the command line as a
+    process): the second signal ends the process at once with os._exit, since an interpreter
+    shutting down while XLA compiles on its threads can crash.
     """
 
-    def __init__(self):
+    def __init__(self, hard_quit: bool = False):
+        self.hard_quit = hard_quit
         self.requested = False
+        self.signum = signal.SIGINT
         self.saving = False
+        self.training = False  # whether a chunk has been started
         self.chunk_seconds: float | None = None  # wall time of the last chunk
         self.last_saved = "none yet"  # the newest checkpoint, for the messages
+        self.before_quit: Callable[[], None] = lambda: None  # what a quit tidies first
         self.previous = {}
 
     def _handle(self, signum, frame):
+        name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
         if self.saving:
             self.requested = True
-            print("a checkpoint is being written; the run stops once it is complete", file=sys.stderr)
+            print(
+                f"{name}: a checkpoint is being written; the run stops once it is complete", file=sys.stderr
+            )
             return
-        if self.requested and signum == signal.SIGINT:
-            print(f"quitting now; the newest checkpoint is {self.last_saved}", file=sys.stderr)
-            raise KeyboardInterrupt
-        self.requested = True
+        if self.requested:
+            print(f"{name} again: quitting now; the newest checkpoint is {self.last_saved}", file=sys.stderr)
+            self.quit()
+        self.requested, self.signum = True, signum
+        if not self.training:
+            print(
+                f"{name}: stopping before training starts (nothing to save) once the work in flight "
+                "returns; Ctrl-C again quits at once",
+                file=sys.stderr,
+            )
+            return
         left = (
-            "its first compile and run" if self.chunk_seconds is None else f"about {self.chunk_seconds:.0f} s"
+            "the first: it compiles, then runs"
+            if self.chunk_seconds is None
+            else f"about {self.chunk_seconds:.0f} s"
         )
         print(
-            f"stopping after the chunk in flight ({left}); then a checkpoint is saved and the step "
-            "evaluated. Ctrl-C again quits at once",
+            f"{name}: stopping after the chunk in flight ({left}); then a checkpoint is saved and the "
+            "step evaluated. Ctrl-C again quits at once",
             file=sys.stderr,
         )
+
+    def quit(self) -> None:
+        self.before_quit()
+        if self.hard_quit:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(128 + signal.SIGINT)
+        raise Stopped(signal.SIGINT)
 
     def __enter__(self):
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -133,12 +170,34 @@ def sized_for_this_machine(cfg: Config, resume: bool) -> tuple[Config, Trainer]:
     return cfg, trainer_for(cfg)
 
 
-def train(cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool = False) -> Path:
-    """Train ``cfg`` and write the run directory; with ``resume``, continue from its latest checkpoint."""
+def train(
+    cfg: Config, out_dir: str | Path, progress: bool = True, resume: bool = False, hard_quit: bool = False
+) -> Path:
+    """Train ``cfg`` and write the run directory; with ``resume``, continue from its latest checkpoint.
+
+    A run that ends before its first checkpoint (rejected, failed, or stopped before training)
+    leaves nothing behind: what it made in the run directory is removed. ``hard_quit``: see
+    StopRequest."""
     run_dir = RunDirectory(out_dir)
-    run_dir.ensure_writable()
-    cfg, trainer = sized_for_this_machine(cfg, resume)
-    Run(cfg, trainer, run_dir, resume).loop(progress)
+    run_dir.check_writable()
+    stop = StopRequest(hard_quit)
+    with stop:
+        before = run_dir.create()
+
+        def discard_unsaved() -> bool:
+            if resume or run_dir.has_checkpoint():
+                return False
+            run_dir.remove_new(before)
+            return True
+
+        stop.before_quit = discard_unsaved
+        try:
+            cfg, trainer = sized_for_this_machine(cfg, resume)
+            Run(cfg, trainer, run_dir, resume, stop).loop(progress)
+        except BaseException as e:
+            if discard_unsaved() and isinstance(e, Stopped):
+                print(f"nothing was saved; removed what the run made in {run_dir.path}", file=sys.stderr)
+            raise
     return run_dir.path
 
 
@@ -178,7 +237,7 @@ def programs_for(trainer: Trainer, mesh) -> Programs:
 class Run:
     """One training run's host loop: chunks, log steps, checkpoints, stops."""
 
-    def __init__(self, cfg: Config, trainer: Trainer, run_dir: RunDirectory, resume: bool):
+    def __init__(self, cfg: Config, trainer: Trainer, run_dir: RunDirectory, resume: bool, stop: StopRequest):
         self.cfg, self.trainer, self.dir = cfg, trainer, run_dir
         device = jax.devices()[0]
         n_devices = sharding.device_count_for(trainer.n_seeds, cfg.devices)
@@ -204,7 +263,7 @@ class Run:
         self.state = trainer.init_all(mesh)
         self.resume = resume
         self.step = self.last_checkpoint = self.last_step = 0
-        self.stop = StopRequest()
+        self.stop = stop
         if resume:
             self._restore()
         self.log.board = TensorBoard(run_dir.path, self.labels)
@@ -241,7 +300,9 @@ class Run:
         self.log.load_state(saved["log"])
         self.step = self.last_checkpoint = self.last_step = start
         self.stop.last_saved = f"step {start:,}"
-        self.dir.truncate_rows(start)
+        dropped = self.dir.truncate_rows(start)
+        rows = f"; dropped the {dropped} metric rows logged after it" if dropped else ""
+        print(f"resuming from the checkpoint at step {start:,} of {self.cfg.steps:,}{rows}", file=sys.stderr)
         if not saved["buffers"]:
             print(
                 "resuming without buffers: they restart empty, so the run is not an exact continuation",
@@ -321,32 +382,46 @@ class Run:
         )
         postfix: dict[str, str] = {}  # the bar's: throughput of the last chunk, SR and MR of the last row
         try:
-            with self.stop:
-                if not self.resume:
+            if not self.resume and not self.stop.requested:
+                postfix.update(self.log_step())
+                bar.set_postfix(postfix)
+            if self.stop.requested:  # before any chunk: nothing trained, nothing to save
+                bar.close()
+                self._stopped_before_training()
+            self.stop.training = True
+            while self.step < cfg.steps and not self.stop.requested:
+                chunk_start = time.time()
+                self.state, reduced = self.programs.chunk(self.state)
+                wait_for(reduced)
+                self.stop.chunk_seconds = time.time() - chunk_start
+                postfix["sps"] = f"{cfg.chunk_steps * n / self.stop.chunk_seconds:,.0f}"  # of this chunk
+                bar.set_postfix(postfix)
+                self.log.add(reduced)
+                self.step += cfg.chunk_steps
+                bar.update(cfg.chunk_steps)
+                logged = self.step % cfg.eval_every == 0 or self.step == cfg.steps
+                if logged:
                     postfix.update(self.log_step())
                     bar.set_postfix(postfix)
-                while self.step < cfg.steps and not self.stop.requested:
-                    chunk_start = time.time()
-                    self.state, reduced = self.programs.chunk(self.state)
-                    wait_for(reduced)
-                    self.stop.chunk_seconds = time.time() - chunk_start
-                    postfix["sps"] = f"{cfg.chunk_steps * n / self.stop.chunk_seconds:,.0f}"  # of this chunk
-                    bar.set_postfix(postfix)
-                    self.log.add(reduced)
-                    self.step += cfg.chunk_steps
-                    bar.update(cfg.chunk_steps)
-                    logged = self.step % cfg.eval_every == 0 or self.step == cfg.steps
-                    if logged:
-                        postfix.update(self.log_step())
-                        bar.set_postfix(postfix)
-                    if self._due(logged):
-                        self.save_checkpoint()
-                if self.stop.requested:
-                    bar.close()
-                    self._stopped()
+                if self._due(logged):
+                    self.save_checkpoint()
+            if self.stop.requested:
+                bar.close()
+                self._stopped()
         finally:
             self.log.close()
             bar.close()
+
+    def _stopped_before_training(self) -> None:
+        if self.resume:
+            print(
+                f"stopped before the first chunk: nothing new to save; {self.dir.path} is as it was at "
+                f"step {self.step:,} (continue with --resume {self.dir.path})",
+                file=sys.stderr,
+            )
+        else:
+            print("stopped before the first chunk: nothing to save", file=sys.stderr)
+        raise Stopped(self.stop.signum)
 
     def _stopped(self) -> None:
         if self.step > self.last_checkpoint:
@@ -360,4 +435,4 @@ class Run:
             print("evaluating the stopped step (Ctrl-C again to skip)", file=sys.stderr)
             self.log_step(stopped=True)
         print(f"metrics in {self.dir.metrics}", file=sys.stderr)
-        raise KeyboardInterrupt
+        raise Stopped(self.stop.signum)

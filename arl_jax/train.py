@@ -135,13 +135,15 @@ def main(argv: list[str] | None = None) -> int:
     """The command line, called in-process: the caller's signal handlers are restored after it."""
     handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return _main(argv)
+        return _main(argv, as_process=False)
     finally:  # a stopped run leaves Ctrl-C ignored while it unwinds (runner.StopRequest)
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
 
 
-def _main(argv: list[str] | None) -> int:
+def _main(argv: list[str] | None, as_process: bool) -> int:
+    """Exit codes: 0 done, 2 bad input (one line saying why), 130 stopped by Ctrl-C, 143 by
+    SIGTERM."""
     args = build_parser().parse_args(argv)
     flags = {
         k: v
@@ -171,15 +173,17 @@ def _main(argv: list[str] | None) -> int:
 
         initialize_distributed(args.coordinator, args.num_processes, args.process_id)
 
-        run_dir = train(cfg, out, progress=not args.no_progress, resume=bool(args.resume))
+        run_dir = train(
+            cfg, out, progress=not args.no_progress, resume=bool(args.resume), hard_quit=as_process
+        )
     except (config_lib.ConfigError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except OSError as e:  # e.g. the disk filled up while a metric row was written
         print(f"error: {e.filename or 'a file of the run'}: {e.strerror or e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return 130
+    except KeyboardInterrupt as e:  # a stop (runner.Stopped names its signal), or Ctrl-C before one
+        return 128 + getattr(e, "signum", signal.SIGINT)
     print(f"run directory: {run_dir}")
     return 0
 
@@ -187,4 +191,4 @@ def _main(argv: list[str] | None) -> int:
 if __name__ == "__main__":
     # As a process, a stopped run keeps Ctrl-C ignored until it has exited: restoring the default
     # handler would let a late Ctrl-C break into JAX's exit-time cleanup with a traceback.
-    sys.exit(_main(None))
+    sys.exit(_main(None, as_process=True))

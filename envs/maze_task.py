@@ -64,11 +64,13 @@ class MazeTask(Env):
         return {**super().describe(), "layout": list(self.maze.layout), "cell_size": self.maze.scale}
 
     def probe_states(self) -> tuple[EnvState, dict]:
-        """The agent at rest on a grid over the free cells, and the grid (for curriculum figures)."""
+        """The agent at rest on a grid over the free cells, and the grid (for curriculum figures): its
+        x and y in metres, which points are free, and the goal's and the initial state's xy."""
         xs, ys, free = self.maze.grid(self.probe_resolution)
         xx, yy = np.meshgrid(xs, ys)
         points = jnp.asarray(np.stack([xx[free], yy[free]], axis=-1))
-        return jax.vmap(self.at_rest)(points), {"x": xs, "y": ys, "free": free}
+        grid = {"x": xs, "y": ys, "free": free, "goal": self.maze.goal_xy, "initial": np.asarray(self.initial_xy)}
+        return jax.vmap(self.at_rest)(points), grid
 
     def render_model(self) -> mujoco.MjModel:
         if not hasattr(self, "_render_model"):

@@ -56,7 +56,7 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
             os.kill(os.getpid(), signal.SIGTERM)
 
     monkeypatch.setattr(runner.MetricLog, "add", add_then_terminate)
-    assert train.main([*TINY, "--out", str(part)]) == 130
+    assert train.main([*TINY, "--out", str(part)]) == 143  # 128 + SIGTERM
     monkeypatch.setattr(runner.MetricLog, "add", original_add)
     mngr = checkpoint_lib.manager(part, keep=3)
     assert mngr.latest_step() == 100  # mid-way between log steps

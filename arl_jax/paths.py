@@ -1,0 +1,41 @@
+"""Checks on output paths, made before any work starts, that name the path and the real cause."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def _first_existing(path: Path) -> Path:
+    path = path.absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def unwritable_folder(folder: str | Path) -> str | None:
+    """Why ``folder`` could not be made (or written in, if it exists), or None. Creates nothing."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        return f"cannot write the folder {folder}: it is a file"
+    base = _first_existing(folder)
+    if not base.is_dir():
+        return f"cannot write the folder {folder}: {base} is a file, not a folder"
+    if not os.access(base, os.W_OK | os.X_OK):
+        return f"cannot write the folder {folder}: {base} is not writable (permission denied)"
+    return None
+
+
+def unwritable_file(path: str | Path) -> str | None:
+    """Why a file could not be written at ``path``, or None. Creates nothing."""
+    path = Path(path)
+    if path.is_dir():
+        return f"cannot write {path}: it is a folder"
+    if path.exists():
+        return None if os.access(path, os.W_OK) else f"cannot write {path}: permission denied"
+    base = _first_existing(path.parent)
+    if not base.is_dir():
+        return f"cannot write {path}: {base} is a file, not a folder"
+    if not os.access(base, os.W_OK | os.X_OK):
+        return f"cannot write {path}: {base} is not writable (permission denied)"
+    return None
