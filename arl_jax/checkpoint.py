@@ -11,9 +11,14 @@ checkpoint is never listed as a step.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import shutil
-from collections.abc import Callable
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +27,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 BUFFER_FIELDS = ("forward_buffer", "reset_buffer")
+FAILED_READ_SETTLE_S = 0.5
 
 
 class CheckpointError(ValueError):
@@ -41,6 +47,38 @@ class _ExpectedOrbaxNotes(logging.Filter):
 
 
 logging.getLogger("absl").addFilter(_ExpectedOrbaxNotes())
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """Reads of a damaged checkpoint make Orbax, TensorStore and asyncio report the failure on their
+    own (absl warnings, tracebacks, C++ status dumps written straight to the stderr file
+    descriptor), hundreds of lines for one bad file; the caller says it in one line instead. So
+    while a checkpoint is read, Python's logging is off and file descriptor 2 goes to a scratch
+    file that is thrown away."""
+    loggers = [logging.getLogger(), logging.getLogger("absl")]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL + 1)
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with tempfile.TemporaryFile() as sink:
+            os.dup2(sink.fileno(), 2)
+            try:
+                yield
+            except BaseException:
+                # A failed read leaves TensorStore callbacks running on Orbax's event-loop threads for
+                # a moment (they print "Event loop is closed" tracebacks): let them print here.
+                time.sleep(FAILED_READ_SETTLE_S)
+                raise
+            finally:
+                sys.stderr.flush()
+                os.dup2(saved, 2)
+    finally:
+        os.close(saved)
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)
 
 
 def _is_buffer(name: str) -> bool:
@@ -116,7 +154,8 @@ def _root_cause(error: BaseException) -> BaseException:
 
 def read_meta(mngr: ocp.CheckpointManager, step: int) -> dict:
     try:
-        return mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore())).meta
+        with _quiet():
+            return mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore())).meta
     except Exception as e:  # Orbax raises many types for a damaged folder
         raise CorruptCheckpoint(
             f"checkpoint step {step} in {mngr.directory} is corrupt ({type(e).__name__})"
@@ -126,7 +165,8 @@ def read_meta(mngr: ocp.CheckpointManager, step: int) -> dict:
 def _saved_shapes(mngr: ocp.CheckpointManager, step: int, item: str) -> dict[str, tuple] | None:
     """Path -> shape of the arrays saved in one item, from Orbax's metadata; None if unreadable."""
     try:
-        metadata = ocp.StandardCheckpointer().metadata(Path(mngr.directory) / str(step) / item)
+        with _quiet():
+            metadata = ocp.StandardCheckpointer().metadata(Path(mngr.directory) / str(step) / item)
         return {name: tuple(leaf.shape) for name, leaf in metadata.item_metadata.items()}
     except Exception:
         return None
@@ -168,7 +208,8 @@ def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: b
             raise CheckpointError(f"{where} does not fit this config: {misfit}")
     args = {item: ocp.args.StandardRestore(arrays) for item, arrays in wanted.items()}
     try:
-        restored = mngr.restore(step, args=ocp.args.Composite(**args))
+        with _quiet():
+            restored = mngr.restore(step, args=ocp.args.Composite(**args))
     except Exception as e:
         first_line = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         first_line = first_line.split(" See full TensorStore details")[0]  # then a repr of the spec

@@ -122,6 +122,14 @@ def wait_for(tree) -> None:
         time.sleep(0.005)  # at most this much later than a blocking wait, per chunk
 
 
+def restart_rate(bar: tqdm, step: int) -> None:
+    """Measure the bar's rate and ETA from now on: the steps so far include the first chunk's
+    compile (a minute at the paper's sizes), which made the first ETA hours too long."""
+    bar.reset(total=bar.total)
+    bar.n = bar.last_print_n = bar.initial = step
+    bar.refresh()
+
+
 CHUNK_TARGET_S = 3.0  # wall time a shortened chunk aims at
 
 
@@ -290,13 +298,12 @@ class Run:
         start, self.state, saved = checkpoint_lib.restore_newest_intact(
             self.mngr, self.state, with_buffers=True, on_skip=skipped.append
         )
-        for message in skipped:
-            print(f"skipped: {message}", file=sys.stderr)
-        for step in [s for s in self.mngr.all_steps() if s > start]:
+        # One line per skipped checkpoint; its folder is renamed so that new checkpoints can take
+        # its step, and nothing is deleted.
+        later = sorted((s for s in self.mngr.all_steps() if s > start), reverse=True)  # as tried
+        for step, message in zip(later, skipped, strict=True):
             aside = checkpoint_lib.set_aside(self.mngr, step)
-            print(
-                f"resuming from step {start:,}; the corrupt step {step} is kept as {aside}", file=sys.stderr
-            )
+            print(f"skipped: {message}; kept as {aside.name}", file=sys.stderr)
         self.log.load_state(saved["log"])
         self.step = self.last_checkpoint = self.last_step = start
         self.stop.last_saved = f"step {start:,}"
@@ -388,7 +395,7 @@ class Run:
             if self.stop.requested:  # before any chunk: nothing trained, nothing to save
                 bar.close()
                 self._stopped_before_training()
-            self.stop.training = True
+            self.stop.training = first_chunk = True
             while self.step < cfg.steps and not self.stop.requested:
                 chunk_start = time.time()
                 self.state, reduced = self.programs.chunk(self.state)
@@ -399,6 +406,9 @@ class Run:
                 self.log.add(reduced)
                 self.step += cfg.chunk_steps
                 bar.update(cfg.chunk_steps)
+                if first_chunk:  # it compiled: time the rate and the ETA from its end
+                    restart_rate(bar, self.step)
+                    first_chunk = False
                 logged = self.step % cfg.eval_every == 0 or self.step == cfg.steps
                 if logged:
                     postfix.update(self.log_step())

@@ -75,6 +75,8 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     assert train.main(["--resume", str(part), "--no-progress"]) == 0
     err = capsys.readouterr().err
     assert "dropped a torn last line" in err and "Metadata file does not exist" not in err
+    # It says where it resumes and what it drops: the stop's rows of step 100.
+    assert "resuming from the checkpoint at step 100 of 400; dropped the 2 metric rows logged after it" in err
     assert metric_rows(part / "metrics.jsonl") == metric_rows(full / "metrics.jsonl")
 
     # The evaluation CLI on that checkpoint, and its one-line errors.
@@ -144,7 +146,7 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     assert captured.err.count("\n") == 1 and "skipped: checkpoint step 400" in captured.err
     assert train.main(["--resume", str(broken), "--no-progress"]) == 0
     err = capsys.readouterr().err
-    assert "skipped: checkpoint step 400" in err and "corrupt step 400 is kept as" in err
+    assert "skipped: checkpoint step 400" in err and "; kept as 400.corrupt" in err
     assert (broken / "checkpoints" / "400.corrupt").is_dir()
     assert checkpoint_lib.manager(broken, keep=3).latest_step() == 400
     misfit = tmp_path / "misfit"

@@ -60,11 +60,12 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
         figure,
     ):
         assert (tmp_path / name).stat().st_size > 1000 or name.endswith((".md", ".csv"))
-    # The diagnostics read each learner's metrics where it learned: every label has reset Q values.
+    # The diagnostics read each learner's metrics where it learned: the labels whose reset phases ran
+    # (without a band they run T_reset steps) have reset Q values.
     runs = [plot.load_run(swept_run)]
     data = plot.series(runs, [key for key, _ in plot.DIAGNOSTICS])
     assert set(data) == {"ours [none]", "ours [0.3/0.7]", "r3l"}
-    assert all(data[label]["reset/q"] for label in data)
+    assert data["ours [none]"]["reset/q"] and data["r3l"]["reset/q"]
     diagnostics = (tmp_path / "diagnostics.md").read_text()
     assert "### ours [0.3/0.7]" in diagnostics and "### r3l" in diagnostics and "\n| 400 | " in diagnostics
     # One curriculum figure per group whose reset phase reads a band: not ours' "none", not r3l.

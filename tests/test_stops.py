@@ -1,0 +1,158 @@
+"""Stops and faults before, during and after training: what is left behind and what is said."""
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import pytest
+
+from arl_jax import plot, runner, train
+
+TINY = ["--config", "tiny", "--no-progress"]
+
+
+def test_a_stop_before_training_saves_nothing_says_so_and_leaves_no_run(tmp_path, monkeypatch, capsys):
+    run = tmp_path / "run"
+    original = runner.Run.log_step
+
+    def log_then_interrupt(self, stopped=False):
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C while the step-0 evaluation is in flight
+        return original(self, stopped)
+
+    monkeypatch.setattr(runner.Run, "log_step", log_then_interrupt)
+    assert train.main([*TINY, "--out", str(run)]) == 130
+    err = capsys.readouterr().err
+    assert "Ctrl-C: stopping before training starts (nothing to save)" in err
+    assert "stopped before the first chunk: nothing to save" in err and "checkpoint saved" not in err
+    assert not run.exists()
+    monkeypatch.setattr(runner.Run, "log_step", original)
+    assert train.main([*TINY, "--out", str(run)]) == 0  # the same --out, with nothing to delete by hand
+
+
+def test_a_rejected_run_leaves_nothing_behind_and_keeps_what_was_there(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert train.main([*TINY, "--steps", "450", "--out", str(run)]) == 2  # not a multiple of the chunk
+    assert "must be a multiple of chunk_steps" in capsys.readouterr().err and not run.exists()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    assert train.main([*TINY, "--steps", "450", "--out", str(mine)]) == 2
+    assert [p.name for p in mine.iterdir()] == ["notes.txt"]
+
+
+def test_a_run_killed_before_its_first_chunk_can_be_started_again_in_its_folder(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert train.main([*TINY, "--out", str(run)]) == 0
+    # What a kill -9 during the first compile leaves: the config and the step-0 rows, no checkpoint.
+    rows = [line for line in (run / "metrics.jsonl").read_text().splitlines() if '"step": 0,' in line]
+    for folder in (run / "checkpoints").iterdir():
+        subprocess.run(["rm", "-r", str(folder)], check=True)
+    (run / "metrics.jsonl").write_text("\n".join(rows) + "\n")
+    assert train.main([*TINY, "--out", str(run)]) == 0
+    # One that trained is never overwritten.
+    assert train.main([*TINY, "--out", str(run)]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+
+
+def test_unwritable_plot_and_heatmap_paths_name_the_real_cause(tmp_path, capsys):
+    from arl_jax import evaluate
+
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text('{"config": {"env": "maze2d_1way", "seeds": 1}, "env": {"layout": []}}')
+    (run / "metrics.jsonl").write_text('{"step": 0, "seed": 0}\n')
+    assert plot.main([str(run), "--out", str(blocker / "plots")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{blocker} is a file, not a folder" in err
+    assert evaluate.main([str(run), "--heatmap", str(blocker / "deeper" / "c.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{blocker} is a file, not a folder" in err and "File exists" not in err
+
+
+def test_the_progress_rate_leaves_out_the_first_chunk():
+    from tqdm import tqdm
+
+    bar = tqdm(total=1000, disable=False, file=open(os.devnull, "w"))
+    time.sleep(0.5)  # the first chunk: its compile
+    bar.update(10)
+    runner.restart_rate(bar, 10)
+    for _ in range(5):
+        time.sleep(0.02)
+        bar.update(10)
+    assert bar.format_dict["n"] == 60 and bar.format_dict["rate"] > 100  # 10 steps per 0.02 s, not 0.5 s
+
+
+def _start(run, sets=()):  # a run too long to end before it is stopped
+    argv = [sys.executable, "-m", "arl_jax.train", *TINY, "--steps", "1000000", "--out", str(run)]
+    argv += [a for s in sets for a in ("--set", s)]
+    env = {
+        **os.environ,
+        "JAX_COMPILATION_CACHE_DIR": os.path.join(tempfile.gettempdir(), "arl_jax_stops_cache"),
+    }
+    return subprocess.Popen(argv, env=env, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize("signals", [1, 2], ids=["one signal", "a second one"])
+def test_signals_while_it_compiles_never_crash_or_lie(tmp_path, signals):
+    """Five runs, each sent Ctrl-C between 0 and 2 s after its run directory appears (tracing and
+    compiling), and with ``signals=2`` Ctrl-C again 0.3 s later: every one exits 130 without a
+    traceback or a crash, and what it says matches what it left."""
+    runs = [tmp_path / f"run{i}" for i in range(5)]
+    procs = [_start(run) for run in runs]
+    pending = dict(zip(runs, procs, strict=True))
+    deadline = time.time() + 240
+    sent = {}
+    while pending and time.time() < deadline:
+        for run, proc in list(pending.items()):
+            if proc.poll() is not None:
+                del pending[run]
+            elif (run / "config.json").exists() and run not in sent:
+                sent[run] = time.time() + 0.5 * runs.index(run)  # 0, 0.5, ..., 2 s later
+            elif run in sent and time.time() >= sent[run]:
+                proc.send_signal(signal.SIGINT)
+                if signals == 2:
+                    time.sleep(0.3)
+                    proc.send_signal(signal.SIGINT)
+                del pending[run]
+        time.sleep(0.05)
+    for run, proc in zip(runs, procs, strict=True):
+        _, err = proc.communicate(timeout=240)
+        assert proc.returncode == 130, (run.name, proc.returncode, err[-2000:])
+        assert "Traceback" not in err and "Segmentation" not in err, err[-2000:]
+        saved = (run / "checkpoints").is_dir() and any(
+            p.name.isdigit() for p in (run / "checkpoints").iterdir()
+        )
+        if "checkpoint saved" in err:  # the stop came once the first chunk ran
+            assert saved, err[-2000:]
+        else:  # before it: nothing saved, and nothing left
+            assert not run.exists() and not saved, err[-2000:]
+            said = "nothing to save" in err or "quitting now; the newest checkpoint is none yet" in err
+            assert said, err[-2000:]
+
+
+def test_a_corrupt_checkpoint_is_one_line_whatever_orbax_and_tensorstore_print(tmp_path):
+    """A buffer array file of the newest checkpoint cut to 100 bytes: resume skips it in one line
+    (and says where it resumes), with nothing from Orbax, TensorStore or asyncio on the process's
+    stderr, up to and through its exit."""
+    run = tmp_path / "run"
+    assert train.main([*TINY, "--out", str(run)]) == 0
+    arrays = sorted(
+        (run / "checkpoints" / "400" / "buffers" / "d").iterdir(), key=lambda p: -p.stat().st_size
+    )
+    with open(arrays[0], "r+b") as f:
+        f.truncate(100)
+    argv = [sys.executable, "-m", "arl_jax.train", "--resume", str(run), "--steps", "600", "--no-progress"]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = [line for line in done.stderr.splitlines() if "Failed to import warp" not in line]
+    assert len(lines) == 2, lines[:20]
+    assert lines[0].startswith("skipped: checkpoint step 400") and lines[0].endswith("; kept as 400.corrupt")
+    assert (
+        lines[1]
+        == "resuming from the checkpoint at step 200 of 600; dropped the 2 metric rows logged after it"
+    )
