@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if args.heatmap:
-            _heatmap(trainer, state, args.heatmap, step)
+            _heatmap(trainer, state, args.heatmap, step, pick)
             print(f"heatmap: {args.heatmap}")
         if args.video:
             n_frames = _video(
@@ -246,7 +246,9 @@ def _video(trainer, state, path: Path, episodes: int, key: int, max_fps: float =
     return len(frames)
 
 
-def _heatmap(trainer, state, path: Path, step: int) -> None:
+def _heatmap(trainer, state, path: Path, step: int, seeds: np.ndarray) -> None:
+    """C(s, a), a ~ pi_r, over the probe grid: the mean over ``seeds`` (the state's), the goal and
+    the initial state marked on a maze."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -261,9 +263,17 @@ def _heatmap(trainer, state, path: Path, step: int) -> None:
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
     image = ax.imshow(field, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), vmin=0, vmax=1)
     fig.colorbar(image, label="success probability C(s, a)")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(f"{trainer.cfg.env}: C(s, a), a ~ pi_r, step {step:,}")
+    if "goal" in grid:
+        ax.plot(*grid["goal"], marker="*", color="red", markersize=13, linestyle="none", label="goal")
+        ax.plot(
+            *grid["initial"], marker="X", color="orange", markersize=10, linestyle="none", label="initial"
+        )
+        ax.legend(loc="upper left", fontsize=7, framealpha=0.6)
+        ax.set_aspect("equal")
+    ax.set_xlabel(str(grid.get("x_label", "x (m)")))
+    ax.set_ylabel(str(grid.get("y_label", "y (m)")))
+    which = f"seed {seeds[0]}" if len(seeds) == 1 else f"mean over seeds {', '.join(map(str, seeds))}"
+    ax.set_title(f"{trainer.cfg.env}: C(s, a), a ~ pi_r, step {step:,}, {which}", fontsize=9)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -119,8 +119,8 @@ def cpu_note(overrides: list[str], flags: dict) -> str:
         f"no GPU or TPU here: the paper's settings would take about {hours:,.0f} hours on this machine "
         f"({paper.seeds} seeds x {paper.steps:,} steps; estimated from the step's FLOPs and a measured "
         "matmul rate). Training the CPU preset instead (configs/cpu.toml: 64-unit networks, batch 64, "
-        "forward temperature 0.05; its 4 seeds x 200,000 steps of maze2d_4way learn in about 8 minutes "
-        "on two cores), with your flags on top; --paper runs the paper's settings anyway."
+        "forward temperature 0.05; 4 seeds x 200,000 steps of maze2d_4way, minutes on two cores), with "
+        "your flags on top; --paper runs the paper's settings anyway."
     )
 
 

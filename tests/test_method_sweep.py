@@ -11,7 +11,9 @@ from arl_jax.trainer import Trainer
 # LNT (plain reset critic, early abort, home reward, manual reset after a reset phase), oracle_rl
 # (no reset phase, resets to valid states) and ours (C's band): every answer a rule gives differs.
 METHODS = ("ours", "lnt", "oracle_rl")
-OVERRIDES = ["seeds=2", "steps=300", "buffer.capacity=300", "lnt.q_min=0.0"]
+# A band the untrained C (about 0.5) misses, so that ours' reset phases run in these 300 steps.
+BAND = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9"]
+OVERRIDES = ["seeds=2", "steps=300", "buffer.capacity=300", "lnt.q_min=0.0", *BAND]
 
 
 def _trained(overrides):

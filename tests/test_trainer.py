@@ -128,8 +128,10 @@ def test_buffers_that_cannot_fit_fail_with_a_clear_message():
 
 
 def test_stacked_roles_equal_updating_both_and_masking():
-    stacked = Trainer(config_lib.load("tiny"))
-    both = Trainer(config_lib.load("tiny", ["stack_roles=false"]))
+    # A band the untrained C (about 0.5) misses: the reset role acts too within these 100 steps.
+    band = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9"]
+    stacked = Trainer(config_lib.load("tiny", band))
+    both = Trainer(config_lib.load("tiny", [*band, "stack_roles=false"]))
     assert stacked.stack_roles and not both.stack_roles
     init = stacked.init_all()
     a, _ = jax.jit(jax.vmap(stacked.chunk))(init)
