@@ -69,7 +69,8 @@ class MazeTask(Env):
         xs, ys, free = self.maze.grid(self.probe_resolution)
         xx, yy = np.meshgrid(xs, ys)
         points = jnp.asarray(np.stack([xx[free], yy[free]], axis=-1))
-        grid = {"x": xs, "y": ys, "free": free, "goal": self.maze.goal_xy, "initial": np.asarray(self.initial_xy)}
+        marks = {"goal": self.maze.goal_xy, "initial": np.asarray(self.initial_xy)}
+        grid = {"x": xs, "y": ys, "free": free, **marks}
         return jax.vmap(self.at_rest)(points), grid
 
     def render_model(self) -> mujoco.MjModel:
