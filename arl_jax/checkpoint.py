@@ -17,6 +17,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -47,6 +48,24 @@ class _ExpectedOrbaxNotes(logging.Filter):
 
 
 logging.getLogger("absl").addFilter(_ExpectedOrbaxNotes())
+
+
+def _is_closed_loop_callback(error: BaseException | None) -> bool:
+    """TensorStore's read callbacks left over from a failed read, arriving at an Orbax event loop
+    that has closed: RuntimeError("Event loop is closed") from asyncio's call_soon_threadsafe."""
+    return isinstance(error, RuntimeError) and str(error) == "Event loop is closed"
+
+
+def _quiet_hook(hook):
+    def filtered(args):
+        if not _is_closed_loop_callback(args.exc_value):
+            hook(args)
+
+    return filtered
+
+
+threading.excepthook = _quiet_hook(threading.excepthook)
+sys.unraisablehook = _quiet_hook(sys.unraisablehook)
 
 
 @contextlib.contextmanager
