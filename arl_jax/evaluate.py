@@ -254,6 +254,8 @@ def _heatmap(trainer, state, path: Path, step: int, seeds: np.ndarray) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from arl_jax.plot import mark_maze
+
     probe, grid = trainer.env.probe_states()
     keys = jax.random.split(jax.random.PRNGKey(1), state.counters.env_steps.shape[0])
     probs = np.asarray(_score_grid(trainer)(state, probe, keys)).mean(axis=0)
@@ -263,11 +265,7 @@ def _heatmap(trainer, state, path: Path, step: int, seeds: np.ndarray) -> None:
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
     image = ax.imshow(field, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), vmin=0, vmax=1)
     fig.colorbar(image, label="success probability C(s, a)")
-    if "goal" in grid:
-        ax.plot(*grid["goal"], marker="*", color="red", markersize=13, linestyle="none", label="goal")
-        ax.plot(
-            *grid["initial"], marker="X", color="orange", markersize=10, linestyle="none", label="initial"
-        )
+    if mark_maze(ax, grid):
         ax.legend(loc="upper left", fontsize=7, framealpha=0.6)
         ax.set_aspect("equal")
     ax.set_xlabel(str(grid.get("x_label", "x (m)")))

@@ -13,17 +13,23 @@ def _first_existing(path: Path) -> Path:
     return path
 
 
+def _uncreatable(what: str, parent: Path) -> str | None:
+    """Why nothing can be made in ``parent`` (made itself if missing), for the message about
+    ``what``; None if something can."""
+    base = _first_existing(parent)
+    if not base.is_dir():
+        return f"cannot write {what}: {base} is a file, not a folder"
+    if not os.access(base, os.W_OK | os.X_OK):
+        return f"cannot write {what}: {base} is not writable (permission denied)"
+    return None
+
+
 def unwritable_folder(folder: str | Path) -> str | None:
     """Why ``folder`` could not be made (or written in, if it exists), or None. Creates nothing."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         return f"cannot write the folder {folder}: it is a file"
-    base = _first_existing(folder)
-    if not base.is_dir():
-        return f"cannot write the folder {folder}: {base} is a file, not a folder"
-    if not os.access(base, os.W_OK | os.X_OK):
-        return f"cannot write the folder {folder}: {base} is not writable (permission denied)"
-    return None
+    return _uncreatable(f"the folder {folder}", folder)
 
 
 def unwritable_file(path: str | Path) -> str | None:
@@ -33,9 +39,4 @@ def unwritable_file(path: str | Path) -> str | None:
         return f"cannot write {path}: it is a folder"
     if path.exists():
         return None if os.access(path, os.W_OK) else f"cannot write {path}: permission denied"
-    base = _first_existing(path.parent)
-    if not base.is_dir():
-        return f"cannot write {path}: {base} is a file, not a folder"
-    if not os.access(base, os.W_OK | os.X_OK):
-        return f"cannot write {path}: {base} is not writable (permission denied)"
-    return None
+    return _uncreatable(str(path), path.parent)

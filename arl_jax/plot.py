@@ -317,6 +317,16 @@ def table2(table: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def mark_maze(ax, grid) -> bool:
+    """On a maze's probe grid (it has a goal), mark the goal and the initial state (ResetRL's and
+    LNT's start); whether it is a maze."""
+    if "goal" not in grid:
+        return False
+    ax.plot(*grid["goal"], marker="*", color="red", markersize=13, linestyle="none", label="goal")
+    ax.plot(*grid["initial"], marker="X", color="orange", markersize=10, linestyle="none", label="initial")
+    return True
+
+
 def plot_curriculum(
     run_dir: Path, meta: dict, path: Path, group: int = 0, panels: int = 4, seed: int | None = None
 ) -> bool:
@@ -351,11 +361,7 @@ def plot_curriculum(
                 alpha=0.45,
                 cmap=matplotlib.colors.ListedColormap(["white"]),
             )
-        if "goal" in grid:  # a maze: the goal and ResetRL's and LNT's initial state
-            ax.plot(*grid["goal"], marker="*", color="red", markersize=13, linestyle="none", label="goal")
-            ax.plot(
-                *grid["initial"], marker="X", color="orange", markersize=10, linestyle="none", label="initial"
-            )
+        mark_maze(ax, grid)
         ax.set_title(f"step {int(file.stem.split('_')[1]):,}")
         ax.set_xlabel(str(grid["x_label"]) if "x_label" in grid else "x (m)")
         ax.set_aspect("equal" if "goal" in grid else "auto")

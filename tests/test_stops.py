@@ -87,9 +87,8 @@ def test_the_progress_rate_leaves_out_the_first_chunk():
     assert bar.format_dict["n"] == 60 and bar.format_dict["rate"] > 100  # 10 steps per 0.02 s, not 0.5 s
 
 
-def _start(run, sets=()):  # a run too long to end before it is stopped
+def _start(run):  # a run too long to end before it is stopped
     argv = [sys.executable, "-m", "arl_jax.train", *TINY, "--steps", "1000000", "--out", str(run)]
-    argv += [a for s in sets for a in ("--set", s)]
     env = {
         **os.environ,
         "JAX_COMPILATION_CACHE_DIR": os.path.join(tempfile.gettempdir(), "arl_jax_stops_cache"),
