@@ -17,8 +17,8 @@ UNLABELLED = -1.0
 
 
 # A transition's columns in a buffer row, in order; the one-number ones read back as ``[C]``.
-COLUMNS = ("obs", "action", "reward", "next_obs", "terminal", "trial", "label")
-SCALARS = ("reward", "terminal", "trial", "label")
+COLUMNS = ("obs", "action", "reward", "next_obs", "terminal", "trial", "step", "label", "decisive")
+SCALARS = ("reward", "terminal", "trial", "step", "label", "decisive")
 
 
 @struct.dataclass
@@ -56,7 +56,11 @@ class Buffer:
     next_obs = property(lambda self: self.column("next_obs"))  # [C, obs_dim], before any reset or switch
     terminal = property(lambda self: self.column("terminal"))  # [C], 1.0 only where the task was solved
     trial = property(lambda self: self.column("trial").astype(jnp.int32))  # [C], the forward trial's id
+    step = property(lambda self: self.column("step").astype(jnp.int32))  # [C], step in its trial (0: first)
     label = property(lambda self: self.column("label"))  # [C], the trial's c_T (0/1); UNLABELLED: running
+    # [C], how many of its trial's first steps decided it (up to and including its first step into the
+    # goal; all of them if it never got there), set with the label
+    decisive = property(lambda self: self.column("decisive").astype(jnp.int32))
 
 
 def init(capacity: int, obs_size: int, action_size: int) -> Buffer:
@@ -70,21 +74,23 @@ def nbytes(capacity: int, obs_size: int, action_size: int) -> int:
     return 4 * capacity * (2 * obs_size + action_size + len(SCALARS))
 
 
-def add(buf: Buffer, tr: Transition, trial: jax.Array, write: jax.Array) -> Buffer:
-    """Write one transition at ``ptr`` if ``write``; otherwise leave the buffer as it is.
+def add(buf: Buffer, tr: Transition, trial: jax.Array, write: jax.Array, step: jax.Array | int = 0) -> Buffer:
+    """Write one transition, the ``step``-th of trial ``trial``, at ``ptr`` if ``write``; otherwise
+    leave the buffer as it is.
 
     The row at ``ptr`` is rewritten with its own contents when not writing, so
-    a full ring never loses its oldest transition to a skipped write. Trial ids are
-    stored as float32: exact up to 2**24 trials.
+    a full ring never loses its oldest transition to a skipped write. Trial ids and
+    steps are stored as float32: exact up to 2**24.
     """
     i = buf.ptr
+    scalars = [tr.terminal, trial, step, UNLABELLED, 0]
     row = jnp.concatenate(
         [
             tr.obs,
             tr.action,
             jnp.stack([tr.reward]),
             tr.next_obs,
-            jnp.stack([tr.terminal, trial.astype(jnp.float32), jnp.float32(UNLABELLED)]),
+            jnp.stack([jnp.asarray(x, jnp.float32) for x in scalars]),
         ]
     ).astype(jnp.float32)
     step = write.astype(jnp.int32)
@@ -98,7 +104,8 @@ def add(buf: Buffer, tr: Transition, trial: jax.Array, write: jax.Array) -> Buff
 def relabel(
     buf: Buffer, start: jax.Array, length: jax.Array, label: jax.Array, apply: jax.Array, window: int
 ) -> Buffer:
-    """Give the ``length`` transitions written from slot ``start`` on the label ``label``.
+    """Give the ``length`` transitions written from slot ``start`` on the label ``label``, and the
+    count of them that decided the trial (``decisive``).
 
     A trial's forward transitions are contiguous in the forward buffer and at
     most ``window`` (T_forward) long, so a fixed window of slots covers it.
@@ -106,9 +113,45 @@ def relabel(
     offsets = jnp.arange(window)
     slots = (start + offsets) % buf.capacity
     mask = apply & (offsets < length)
-    column = buf.span("label").start
-    values = jnp.where(mask, label.astype(jnp.float32), buf.rows[slots, column])
-    return buf.replace(rows=buf.rows.at[slots, column].set(values))
+    reward, label_at = buf.span("reward").start, buf.span("label").start
+    in_goal = mask & (buf.rows[slots, reward] > 0.0)
+    decisive = jnp.where(jnp.any(in_goal), jnp.argmax(in_goal) + 1, length).astype(jnp.float32)
+    new = jnp.stack([label.astype(jnp.float32), decisive])
+    columns = jnp.asarray([label_at, buf.span("decisive").start])
+    old = buf.rows[slots[:, None], columns]
+    values = jnp.where(mask[:, None], new, old)
+    return buf.replace(rows=buf.rows.at[slots[:, None], columns].set(values))
+
+
+@step_scope("sample_labelled")
+def sample_labelled(
+    buf: Buffer, key: jax.Array, batch_size: int, end: jax.Array, window: int, by_trial: bool
+) -> tuple[Transition, jax.Array, jax.Array]:
+    """A batch for the discriminator from the labelled transitions, the filled slots before ``end``
+    (the running trial's first slot, or ``ptr`` between trials): its transitions, labels ``[B]``
+    and weights ``[B]`` (0 where nothing is labelled yet).
+
+    ``window`` > 0 draws only from the newest ``window`` of them (0: from all). ``by_trial`` moves
+    each drawn transition to a uniform one of its trial's decisive steps (up to and including its
+    first step into the goal), so the steps a successful trial spends sitting in the goal do not
+    outnumber the steps that decided it: each trial then weighs as its length, the same for all
+    under Algorithm 1's fixed-length trials. Without either, each labelled transition has the same
+    chance, as ``sample`` gives the forward batch.
+    """
+    key_slot, key_step = jax.random.split(key)
+    labelled = buf.size - (buf.ptr - end) % buf.capacity
+    pool = jnp.minimum(labelled, window) if window > 0 else labelled
+    back = jax.random.randint(key_slot, (batch_size,), 0, jnp.maximum(pool, 1))
+    slot = (end - 1 - back) % buf.capacity
+    if by_trial:
+        rows = buf.rows[slot]
+        first = slot - rows[:, buf.span("step").start].astype(jnp.int32)
+        decisive = jnp.maximum(rows[:, buf.span("decisive").start].astype(jnp.int32), 1)
+        slot = (first + jax.random.randint(key_step, (batch_size,), 0, decisive)) % buf.capacity
+    drawn = buf.replace(rows=buf.rows[slot])
+    batch = Transition(drawn.obs, drawn.action, drawn.reward, drawn.next_obs, drawn.terminal)
+    weight = ((pool > 0) & (drawn.label != UNLABELLED)).astype(jnp.float32)
+    return batch, jnp.maximum(drawn.label, 0.0), weight
 
 
 @step_scope("sample_batch")

@@ -100,6 +100,11 @@ def _quiet() -> Iterator[None]:
             logger.setLevel(level)
 
 
+# Leaves added to the TrainState after checkpoints were first written, and the value a checkpoint
+# without one restores them with (as a fresh state has it; diagnostics only, nothing training reads).
+ADDED_LEAVES = {".curriculum.start_prob": np.nan}
+
+
 def _is_buffer(name: str) -> bool:
     return name.startswith(tuple(f".{f}" for f in BUFFER_FIELDS))
 
@@ -199,6 +204,11 @@ def _misfit(saved: dict[str, tuple], wanted: dict[str, Any]) -> str | None:
             problems.append(f"{name} is not saved")
         elif saved[name] != tuple(leaf.shape):
             problems.append(f"{name} saved with shape {saved[name]}, this config needs {tuple(leaf.shape)}")
+            if name.endswith("_buffer.rows") and saved[name][-1] + 2 == leaf.shape[-1]:
+                problems[-1] += (
+                    " (saved before the buffers gained their 'step' and 'decisive' columns on 2026-12-18:"
+                    " its policies still evaluate, but training resumes only with the version that wrote it)"
+                )
     problems += [f"{name} is saved but this config has no such array" for name in saved if name not in wanted]
     if not problems:
         return None
@@ -218,10 +228,12 @@ def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: b
     if include_buffers:
         wanted["buffers"] = _flatten(shapes, buffers=True)
     where = f"checkpoint step {step} in {mngr.directory}"
+    missing = {}
     for item, arrays in wanted.items():
         saved = _saved_shapes(mngr, step, item)
         if saved is None:
             raise CorruptCheckpoint(f"{where} is corrupt: the metadata of its {item!r} arrays cannot be read")
+        missing.update({name: arrays.pop(name) for name in set(ADDED_LEAVES) - set(saved) if name in arrays})
         misfit = _misfit(saved, arrays)
         if misfit:
             raise CheckpointError(f"{where} does not fit this config: {misfit}")
@@ -234,6 +246,7 @@ def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: b
         first_line = first_line.split(" See full TensorStore details")[0]  # then a repr of the spec
         raise CorruptCheckpoint(f"{where} is corrupt: {first_line}") from None
     arrays = dict(restored["state"])
+    arrays.update({name: np.full(x.shape, ADDED_LEAVES[name], x.dtype) for name, x in missing.items()})
     if include_buffers:
         arrays.update(restored["buffers"])
     return _unflatten(arrays, template)

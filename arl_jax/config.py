@@ -21,6 +21,7 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 COMPUTE_DTYPES = ("float32", "bfloat16")
 TRIAL_ENDS = ("horizon", "first_success")
 REWARD_SCALES = ("recent", "all_time", "raw")
+DISC_BALANCES = ("transition", "trial")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +46,11 @@ class SACConfig:
     """Put SAC's entropy bonus in the critic's target. Unset: standard SAC (on), except where the
     method or the trial's end needs a plain critic: LNT's reset critic (its abort threshold is a
     plain value) and the forward critic under curriculum.trial_end=first_success."""
+    clip_target: bool = False
+    """Clip the critic's TD target to the most the task can pay, (1 + alpha * action_size * log 2)
+    / (1 - discount): a reward of at most 1 a step plus the largest entropy of a tanh-squashed
+    policy. A guard against overestimation where the data no longer reach; off in the paper.
+    Forward critic only (the reset reward has no bound)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,6 +80,13 @@ class DiscriminatorConfig:
     """Hidden layer widths."""
     learning_rate: float = 1e-4
     """RMSprop learning rate."""
+    window: int = 0
+    """Train on the newest ``window`` labelled forward transitions only, so old labels age out;
+    0: on all of the forward buffer (the paper's)."""
+    balance: str = "transition"
+    """How C's batch weighs its data: transition (each labelled transition alike: the paper's) or
+    trial (each trial alike, spread over its steps up to and including its first step into the
+    goal: the steps a successful trial then sits in the goal no longer outnumber the rest)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -406,6 +419,12 @@ def validate(cfg: Config) -> None:
         cfg.rnd.reward_scale in REWARD_SCALES,
         f"rnd.reward_scale must be one of {', '.join(REWARD_SCALES)}, got {cfg.rnd.reward_scale!r}",
     )
+    need(cfg.disc.window >= 0, f"disc.window must be >= 0 (0: the whole buffer), got {cfg.disc.window}")
+    need(
+        cfg.disc.balance in DISC_BALANCES,
+        f"disc.balance must be one of {', '.join(DISC_BALANCES)}, got {cfg.disc.balance!r}",
+    )
+    need(not cfg.reset.clip_target, "reset.clip_target must be false: the reset reward has no upper bound")
     need(cfg.rnd.std_window >= 1, f"rnd.std_window must be >= 1, got {cfg.rnd.std_window}")
     c = cfg.curriculum
     need(

@@ -53,6 +53,7 @@ class Curriculum:
     phase_steps: jax.Array  # () int32, steps taken in the current phase
     trial: jax.Array  # () int32, id of the current (or next) trial
     trial_start: jax.Array  # () int32, forward-buffer slot of the current trial's first step
+    start_prob: jax.Array  # () float32, C(s, a) where the current (or last) trial began
     lambda1: jax.Array  # () float32, per seed so one program can sweep ranges; NaN: no check
     lambda2: jax.Array  # () float32
     method: jax.Array  # () int32, the seed's index into the program's Methods

@@ -55,6 +55,11 @@ DIAGNOSTICS = [
     ("curriculum/disc_prob", "C(s, a) where a reset phase ends"),
     ("curriculum/trial_success", "share of trials that succeed"),
     ("curriculum/reset_length", "reset phase length (steps)"),
+    ("curriculum/forward_in_goal", "share of new forward transitions in the goal"),
+    ("curriculum/start_distance", "trial starts' distance from the goal"),
+    ("curriculum/trial_start_prob", "C where the trials that ended began"),
+    ("curriculum/calibration_gap", "C at a trial's start minus its outcome"),
+    ("forward/target_clipped", "forward TD targets clipped (forward.clip_target)"),
 ]
 
 

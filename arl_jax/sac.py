@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import optax
@@ -33,6 +35,7 @@ class SACHyper:
     discount: jax.Array
     tau: jax.Array
     entropy_backup: jax.Array  # 1.0: entropy bonus in the critic's target, 0.0: none
+    target_max: jax.Array  # the TD target's upper clip (inf: none)
 
 
 @struct.dataclass
@@ -68,7 +71,16 @@ class SAC:
             discount=jnp.float32(cfg.discount),
             tau=jnp.float32(cfg.tau),
             entropy_backup=jnp.float32(self.entropy_backup),
+            target_max=jnp.float32(self.target_bound() if cfg.clip_target else jnp.inf),
         )
+
+    def target_bound(self) -> float:
+        """The most a discounted return can be with a reward of at most 1 a step and the entropy
+        bonus of a tanh-squashed policy, whose entropy is at most action_size * log 2 (uniform on
+        [-1, 1]^d); inf without discounting."""
+        cfg = self.cfg
+        per_step = 1.0 + cfg.alpha * float(self.entropy_backup) * self.action_size * math.log(2.0)
+        return per_step / (1.0 - cfg.discount) if cfg.discount < 1.0 else math.inf
 
     def init(self, key: jax.Array) -> SACState:
         key_actor, key_critic = jax.random.split(key)
@@ -100,6 +112,20 @@ class SAC:
         """The smaller of the twin critics' values."""
         return jnp.min(self.critic.apply(critic_params, obs, action), axis=0)
 
+    def td_target(self, state: SACState, batch: Transition, key: jax.Array, hyper: SACHyper) -> jax.Array:
+        """The critics' regression target ``[B]``: r + gamma (1 - terminal) (min Q_target(s', a') -
+        alpha log pi(a'|s')), a' ~ pi(.|s') drawn with ``key``, clipped to ``hyper.target_max``."""
+        return self._td_target(state, batch, key, hyper)[0]
+
+    def _td_target(self, state: SACState, batch: Transition, key: jax.Array, hp: SACHyper):
+        mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
+        next_action, next_logp = sample_tanh_gaussian(mean, log_std, key)
+        next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
+        next_q = next_q - hp.entropy_backup * hp.alpha * next_logp
+        target = batch.reward + hp.discount * (1.0 - batch.terminal) * next_q
+        clipped = target > hp.target_max
+        return jax.lax.stop_gradient(jnp.minimum(target, hp.target_max)), clipped
+
     def update(self, state: SACState, batch: Transition, key: jax.Array, hyper: SACHyper | None = None):
         """One gradient step of critics then actor, then the Polyak target update, with ``hyper``
         (default: this learner's config)."""
@@ -111,12 +137,7 @@ class SAC:
 
         key_next, key_pi = jax.random.split(key)
         with step_scope("critic"):
-            mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
-            next_action, next_logp = sample_tanh_gaussian(mean, log_std, key_next)
-            next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
-            next_q = next_q - hp.entropy_backup * hp.alpha * next_logp
-            target = batch.reward + hp.discount * (1.0 - batch.terminal) * next_q
-            target = jax.lax.stop_gradient(target)
+            target, clipped = self._td_target(state, batch, key_next, hp)
 
             def critic_loss_fn(params):
                 q = self.critic.apply(params, batch.obs, batch.action)  # [2, B]
@@ -154,5 +175,6 @@ class SAC:
             "actor_loss": actor_loss,
             "q": jnp.mean(q),
             "entropy": -jnp.mean(logp),
+            "target_clipped": jnp.mean(clipped.astype(jnp.float32)),
         }
         return new_state, metrics

@@ -137,6 +137,11 @@ def _nan_if_none(value):
     return float("nan") if value is None else value
 
 
+def _start_prob(cur: Curriculum, phase: Phase) -> jax.Array:
+    """C(s, a) where the running (or just ended) trial began: this step's if it begins now."""
+    return jnp.where(phase.trial_begins, phase.disc_prob, cur.start_prob)
+
+
 def _masked(metrics: dict, prefix: str, keep: jax.Array) -> dict:
     """Namespaced metrics, NaN where the update did not happen (the host takes nanmeans)."""
     return {f"{prefix}/{k}": jnp.where(keep, v, jnp.nan) for k, v in metrics.items()}
@@ -232,6 +237,7 @@ class Trainer:
                 phase_steps=zero,
                 trial=zero,
                 trial_start=zero,
+                start_prob=jnp.float32(jnp.nan),
                 lambda1=jnp.float32(_nan_if_none(cfg.curriculum.lambda1) if lambda1 is None else lambda1),
                 lambda2=jnp.float32(_nan_if_none(cfg.curriculum.lambda2) if lambda2 is None else lambda2),
                 method=jnp.int32(method),
@@ -257,9 +263,9 @@ class Trainer:
         written = self.write_buffers(state, actions, phase, moved)
         trial, written = self.end_trial(state, phase, moved, written)
         env_state, curriculum, counters = self.apply_resets(state, keys, phase, moved, written, trial)
-        learned, learner_metrics = self.update_learners(state, keys, actions, phase, written)
+        learned, learner_metrics = self.update_learners(state, keys, actions, phase, written, trial)
         new_state = learned.replace(env=env_state, curriculum=curriculum, counters=counters, key=keys.carry)
-        return new_state, {**learner_metrics, **self.step_metrics(phase, moved, written, trial)}
+        return new_state, {**learner_metrics, **self.step_metrics(state, phase, moved, written, trial)}
 
     @step_scope("choose_actions")
     def choose_actions(self, state: TrainState, keys: StepKeys) -> Actions:
@@ -341,6 +347,7 @@ class Trainer:
             Transition(obs, actions.forward, task_reward, moved.obs, terminal),
             cur.trial,
             wrote_forward,
+            phase.forward_steps_before,
         )
         reset_buffer = buffer_lib.add(
             state.reset_buffer,
@@ -403,6 +410,7 @@ class Trainer:
             ).astype(jnp.int32),
             trial=cur.trial + trial.ends.astype(jnp.int32),
             trial_start=written.trial_start,
+            start_prob=_start_prob(cur, phase),
         )
         counters = Counters(
             env_steps=cnt.env_steps + 1,
@@ -417,7 +425,13 @@ class Trainer:
 
     @step_scope("update_learners")
     def update_learners(
-        self, state: TrainState, keys: StepKeys, actions: Actions, phase: Phase, written: Written
+        self,
+        state: TrainState,
+        keys: StepKeys,
+        actions: Actions,
+        phase: Phase,
+        written: Written,
+        trial: TrialEnd,
     ) -> tuple[TrainState, dict]:
         """One gradient step for the role that acted (Algorithm 1, lines 14-15 and 21-24): the
         forward SAC and the discriminator after a forward step, the reset SAC and RND after a
@@ -431,11 +445,7 @@ class Trainer:
         forward_batch, labels = buffer_lib.sample(forward_buffer, keys.forward_batch, cfg.batch_size)
         reset_batch, _ = buffer_lib.sample(reset_buffer, keys.reset_batch, cfg.batch_size)
         new_disc, disc_metrics = self.disc.update(
-            state.disc,
-            forward_batch.obs,
-            forward_batch.action,
-            jnp.maximum(labels, 0.0),
-            (labels != buffer_lib.UNLABELLED).astype(jnp.float32),
+            state.disc, *self._disc_batch(keys, phase, trial, written, forward_batch, labels)
         )
         (new_forward, forward_metrics), (new_reset, reset_metrics) = self._update_policies(
             state, keys, forward_now, forward_batch, reset_batch
@@ -456,6 +466,29 @@ class Trainer:
             **_masked(disc_metrics, "disc", update_forward),
         }
         return learned, metrics
+
+    def _disc_batch(
+        self, keys: StepKeys, phase: Phase, trial: TrialEnd, written: Written, forward_batch, labels
+    ):
+        """C's batch (obs, action, label, weight): the forward batch with the labels it holds (the
+        paper's), or its own draw from the labelled transitions where ``disc.window`` or
+        ``disc.balance`` asks for one (``buffer_lib.sample_labelled``)."""
+        d = self.cfg.disc
+        if d.window == 0 and d.balance == "transition":
+            weight = (labels != buffer_lib.UNLABELLED).astype(jnp.float32)
+            return forward_batch.obs, forward_batch.action, jnp.maximum(labels, 0.0), weight
+        buffer = written.forward_buffer
+        # The running trial's transitions (from its first slot on) have no label yet.
+        end = jnp.where(phase.forward_now & ~trial.ends, written.trial_start, buffer.ptr)
+        batch, label, weight = buffer_lib.sample_labelled(
+            buffer,
+            jax.random.fold_in(keys.forward_batch, 1),  # the other keys' streams stay the paper run's
+            self.cfg.batch_size,
+            end,
+            d.window,
+            d.balance == "trial",
+        )
+        return batch.obs, batch.action, label, weight
 
     def _update_policies(self, state, keys: StepKeys, forward_now, forward_batch, reset_batch):
         """Both SAC updates' results: with stacked roles, one update of the role that acted (picked
@@ -478,11 +511,26 @@ class Trainer:
         return forward, reset
 
     @step_scope("step_metrics")
-    def step_metrics(self, phase: Phase, moved: Moved, written: Written, trial: TrialEnd) -> dict:
-        """The step's curriculum, reward and env metrics (NaN where they do not apply)."""
+    def step_metrics(
+        self, state: TrainState, phase: Phase, moved: Moved, written: Written, trial: TrialEnd
+    ) -> dict:
+        """The step's curriculum, reward and env metrics (NaN where they do not apply), and the
+        curriculum's diagnostics: where new forward transitions lie (``forward_in_goal``), how far
+        from the goal trials start (``start_distance``, in ``env.goal_distance``'s unit) and how C
+        at a trial's start compares with its outcome (``trial_start_prob``, ``calibration_gap``)."""
         nan = jnp.float32(jnp.nan)
         forward_now, in_reset = phase.forward_now, phase.in_reset
+        start_prob = _start_prob(state.curriculum, phase)
+        outcome = trial.outcome.astype(jnp.float32)
         return {
+            "curriculum/forward_in_goal": jnp.where(
+                written.wrote_forward, moved.success.astype(jnp.float32), nan
+            ),
+            "curriculum/start_distance": jnp.where(
+                phase.trial_begins, self.env.goal_distance(state.env).astype(jnp.float32), nan
+            ),
+            "curriculum/trial_start_prob": jnp.where(trial.ends, start_prob, nan),
+            "curriculum/calibration_gap": jnp.where(trial.ends, start_prob - outcome, nan),
             "reset/rnd_bonus": jnp.where(~forward_now, written.rnd_bonus, nan),
             "reset/reward": jnp.where(~forward_now, written.reset_reward, nan),
             "curriculum/forward_fraction": forward_now.astype(jnp.float32),

@@ -135,7 +135,8 @@ class AntMaze(MazeTask):
       The ant drops onto its feet within a few steps.
     ``sample_initial_state``: the same around the free cell farthest from the goal by path length
       (first in reading order on ties). ``reset`` is the same distribution. ``in_initial_region``:
-      the torso within 0.5 m of that cell's centre (LNT's reset goal).
+      the torso within 0.5 m of that cell's centre (LNT's reset goal). ``goal_distance``: shortest-path
+      cells from the goal cell to the cell nearest the torso.
     Hazards: ``flipped`` is true while the torso's up axis points below the horizon (the ant is on
       its back and can rarely right itself); it is only a diagnostic (``env/flipped``), since a
       flipped ant fails its trial and the curriculum resets it. ``is_finite`` is false for NaN or

@@ -70,12 +70,12 @@ class Env(abc.ABC):
     trainer relies on.
 
     Subclasses set ``observation_size``, ``action_size``, ``max_episode_steps`` and ``n_substeps``,
-    and implement ``_observe``, ``success``, ``in_initial_region``, ``sample_valid_state``,
-    ``sample_initial_state`` and ``probe_states``; they may override the hooks ``_ctrl`` (action to
-    actuator controls), ``_post_physics`` (after each physics step) and ``_observe_after`` (an
-    observation that depends on the action just taken). Every method is pure and jit-able, and
-    every EnvState it returns has the same shapes and dtypes, so the trainer can select between a
-    stepped state and a freshly sampled one.
+    and implement ``_observe``, ``success``, ``goal_distance``, ``in_initial_region``,
+    ``sample_valid_state``, ``sample_initial_state`` and ``probe_states``; they may override the
+    hooks ``_ctrl`` (action to actuator controls), ``_post_physics`` (after each physics step) and
+    ``_observe_after`` (an observation that depends on the action just taken). Every method is
+    pure and jit-able, and every EnvState it returns has the same shapes and dtypes, so the trainer
+    can select between a stepped state and a freshly sampled one.
     """
 
     name: str = "env"
@@ -149,6 +149,11 @@ class Env(abc.ABC):
 
     @abc.abstractmethod
     def success(self, state: EnvState) -> jax.Array: ...
+
+    @abc.abstractmethod
+    def goal_distance(self, state: EnvState) -> jax.Array:
+        """How far the state is from the goal, in the task's own unit (float32 ``()``; 0 in the
+        goal region's centre): the curriculum's diagnostics log it for each trial's start."""
 
     @abc.abstractmethod
     def in_initial_region(self, state: EnvState) -> jax.Array:

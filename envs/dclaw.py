@@ -170,7 +170,7 @@ class DClawPose(_Claw):
     ``sample_valid_state``: joint positions uniform in range, the middle joints bending outward
       only ([-pi/3, 0]), at rest; last action zero. ``sample_initial_state``: ROBEL's reset pose
       (0, -pi/3, pi/3) per finger, at rest (no noise). ``in_initial_region``: mean absolute error
-      to the reset pose below 10 degrees.
+      to the reset pose below 10 degrees. ``goal_distance``: mean absolute error to the target, rad.
     State: ``EnvState.data`` (``Physics``, the integration state; qpos [9], qvel [9], ctrl the
       joint targets) and ``EnvState.obs``. No contacts. The env never resets itself.
     """
@@ -193,6 +193,10 @@ class DClawPose(_Claw):
 
     def success(self, state: EnvState) -> jax.Array:
         return self._mean_error(state, self.target) < POSE_TOLERANCE
+
+    def goal_distance(self, state: EnvState) -> jax.Array:
+        """Mean absolute joint error from the target pose, rad."""
+        return self._mean_error(state, self.target)
 
     def in_initial_region(self, state: EnvState) -> jax.Array:
         return self._mean_error(state, jnp.asarray(RESET_POSE)) < POSE_TOLERANCE
@@ -235,7 +239,7 @@ class DClawTurn(_Claw):
     Time step: 0.1 s (40 physics steps of 2.5 ms). Episode horizon: 40 steps.
     ``sample_valid_state``: valve angle uniform in [-pi, pi), the claw at its reset pose, at rest.
       ``sample_initial_state``: valve at 0, claw at the reset pose. ``in_initial_region``: the
-      valve within 0.1 rad of 0.
+      valve within 0.1 rad of 0. ``goal_distance``: the valve's angle from its goal, rad.
     Contacts: the fingertip links against the prongs and hub only. State: ``EnvState.data``
       (qpos [10]: claw joints then the valve angle, unwrapped; qvel [10]) and ``EnvState.obs``.
       The env never resets itself.
@@ -261,6 +265,10 @@ class DClawTurn(_Claw):
 
     def success(self, state: EnvState) -> jax.Array:
         return jnp.abs(state.obs[..., 20]) < VALVE_TOLERANCE
+
+    def goal_distance(self, state: EnvState) -> jax.Array:
+        """The valve's angle from its goal, rad (in [0, pi])."""
+        return jnp.abs(state.obs[..., 20])
 
     def in_initial_region(self, state: EnvState) -> jax.Array:
         return jnp.abs(wrap(self.valve_angle(state))) < VALVE_TOLERANCE

@@ -89,7 +89,8 @@ class Maze2d(MazeTask):
     ``sample_initial_state``: the free cell farthest from the goal by path
       length (first in reading order on ties) plus the same noise, zero
       velocity. ``reset`` is the same distribution. ``in_initial_region``: within
-      0.5 m of that cell's centre (LNT's reset goal).
+      0.5 m of that cell's centre (LNT's reset goal). ``goal_distance``:
+      shortest-path cells from the goal cell to the cell nearest the ball.
     State: ``EnvState.data`` (``Physics``, the integration state; qpos = (x, y), qvel = (vx, vy))
       and ``EnvState.obs``. The env never resets itself.
     """

@@ -49,6 +49,17 @@ class MazeTask(Env):
         super().__init__(model_xml(self.maze))
         self.goal_xy = jnp.asarray(self.maze.goal_xy)
         self.initial_xy = jnp.asarray(self.maze.cell_xy(*self.maze.farthest_cell))
+        # [n_rows, n_cols] path cells to the goal; a wall cell (reached only by noise at its edge)
+        # counts as its nearest free neighbour would, about one more than the cell beside it.
+        lengths = self.maze.path_lengths()
+        table = np.zeros((self.maze.n_rows, self.maze.n_cols), np.float32)
+        for r, c in np.ndindex(table.shape):
+            near = [lengths[n] for n in self._cells_around(r, c) if n in lengths]
+            table[r, c] = lengths.get((r, c), min(near, default=0) + 1)
+        self._path_cells = jnp.asarray(table)
+
+    def _cells_around(self, row: int, col: int) -> list[tuple[int, int]]:
+        return [(row + dr, col + dc) for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1))]
 
     @abc.abstractmethod
     def at_rest(self, xy: jax.Array) -> EnvState:
@@ -56,6 +67,14 @@ class MazeTask(Env):
 
     def success(self, state: EnvState) -> jax.Array:
         return jnp.linalg.norm(state.obs[..., :2] - self.goal_xy, axis=-1) <= SUCCESS_RADIUS
+
+    def goal_distance(self, state: EnvState) -> jax.Array:
+        """Shortest-path cells from the goal cell to the cell whose centre is nearest the agent
+        (``Maze.path_lengths``)."""
+        row, col = self.maze.cells_of(state.obs[..., :2])
+        row = jnp.clip(row, 0, self.maze.n_rows - 1)
+        col = jnp.clip(col, 0, self.maze.n_cols - 1)
+        return self._path_cells[row, col]
 
     def in_initial_region(self, state: EnvState) -> jax.Array:
         return jnp.linalg.norm(state.obs[..., :2] - self.initial_xy, axis=-1) <= SUCCESS_RADIUS

@@ -207,3 +207,25 @@ def test_a_full_disk_during_a_save_is_one_line_and_keeps_the_last_checkpoint(tmp
     assert err.count("\n") == 1 and "step 400" in err and "No space left on device" in err
     assert checkpoint_lib.manager(run, keep=3).latest_step() == 200
     assert not list((run / "checkpoints").glob("*tmp*"))
+
+
+def test_a_checkpoint_from_before_a_leaf_was_added_restores_it_as_a_fresh_state_has_it(tmp_path, monkeypatch):
+    trainer = Trainer(config_lib.load("tiny", ["seeds=1"]))
+    state = trainer.init_all()
+    state = state.replace(curriculum=state.curriculum.replace(start_prob=state.curriculum.start_prob + 0.5))
+    mngr = checkpoint_lib.manager(tmp_path, keep=1)
+    flatten = checkpoint_lib._flatten
+    old = lambda tree, buffers: {  # noqa: E731  (a checkpoint written before start_prob existed)
+        k: v for k, v in flatten(tree, buffers).items() if k not in checkpoint_lib.ADDED_LEAVES
+    }
+    monkeypatch.setattr(checkpoint_lib, "_flatten", old)
+    checkpoint_lib.save(mngr, 100, state, {}, include_buffers=False)
+    monkeypatch.setattr(checkpoint_lib, "_flatten", flatten)
+    template = jax.eval_shape(trainer.init_all)  # as evaluate restores
+    restored = checkpoint_lib.restore(mngr, 100, template, include_buffers=False)
+    assert np.isnan(np.asarray(restored.curriculum.start_prob)).all()
+    np.testing.assert_array_equal(restored.counters.env_steps, state.counters.env_steps)
+    np.testing.assert_array_equal(
+        restored.forward.actor_params["params"]["MLP_0"]["Dense_0"]["kernel"],
+        state.forward.actor_params["params"]["MLP_0"]["Dense_0"]["kernel"],
+    )

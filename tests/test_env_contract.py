@@ -60,6 +60,9 @@ def test_the_contract(name):
     for flag in (env.success(state), env.in_initial_region(state), *env.diagnostics(state).values()):
         assert flag.shape == () and flag.dtype == jnp.bool_
     assert env.reward(state) == env.success(state).astype(jnp.float32)
+    # How far from the goal: a float32 scalar, never negative.
+    distance = jax.jit(jax.vmap(env.goal_distance))(sampled)
+    assert distance.shape == (8,) and distance.dtype == jnp.float32 and bool(jnp.all(distance >= 0))
 
     probe, grid = env.probe_states()
     assert grid["free"].shape == (len(grid["y"]), len(grid["x"])) and grid["free"].dtype == bool

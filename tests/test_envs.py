@@ -242,3 +242,14 @@ def test_a_machine_without_opengl_still_simulates_and_rendering_says_why():
         [sys.executable, "-c", script], env=environ, capture_output=True, text=True, timeout=300
     )
     assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]
+
+
+@pytest.mark.parametrize("layout", ["1way", "2way", "4way"])
+def test_goal_distance_counts_path_cells_as_the_layout_does(layout):
+    env = envs.make(f"maze2d_{layout}")
+    lengths = env.maze.path_lengths()
+    cells = sorted(lengths)
+    states = jax.vmap(env.at_rest)(jnp.asarray(np.stack([env.maze.cell_xy(*c) for c in cells])))
+    np.testing.assert_array_equal(jax.vmap(env.goal_distance)(states), [lengths[c] for c in cells])
+    far = env.sample_initial_state(jax.random.PRNGKey(0))
+    assert float(env.goal_distance(far)) == max(lengths.values())
