@@ -1,12 +1,10 @@
-"""What the success discriminator trains on (``disc.window``, ``disc.balance``), the forward critic's
-target guard (``forward.clip_target``), and the curriculum diagnostics that show a stall."""
+"""What the success discriminator trains on (``disc.window``, ``disc.balance``) and the forward
+critic's target guard (``forward.clip_target``); the stall diagnostics are in test_trials.py."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from stepping import T_FORWARD
-from test_trials import coasting, moving  # noqa: F401  (the fixture)
 
 from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
@@ -137,17 +135,3 @@ def test_without_the_new_keys_c_trains_on_the_forward_batch():
     np.testing.assert_array_equal(got[0], obs)
     np.testing.assert_array_equal(got[2], [1, 0, 0, 1])
     np.testing.assert_array_equal(got[3], [1, 1, 0, 1])
-
-
-def test_the_diagnostics_of_a_trial_that_starts_in_the_goal(coasting):  # noqa: F811
-    from stepping import run_steps
-
-    trainer, step, state = coasting
-    state, m = run_steps(step, moving(trainer, state, 0.0, 0.0), T_FORWARD)
-    np.testing.assert_array_equal(m["curriculum/forward_in_goal"], 1.0)  # every new transition
-    assert m["curriculum/start_distance"][0] == 0.0  # the goal cell itself
-    assert np.isnan(m["curriculum/start_distance"][1:]).all()
-    start_c = m["curriculum/disc_prob"][0]
-    np.testing.assert_allclose(m["curriculum/trial_start_prob"][-1], start_c)
-    np.testing.assert_allclose(m["curriculum/calibration_gap"][-1], start_c - 1.0)
-    assert np.isnan(m["curriculum/calibration_gap"][:-1]).all()

@@ -140,3 +140,15 @@ def test_lnt_aborts_once_its_plain_reset_critic_has_learned_that_home_is_far():
     assert np.nansum(m["curriculum/abort"][:, 300:]) >= 10 and np.nanmean(aborted) > 0.2
     assert np.nanmean(m["reset/q"][:, 300:]) < q_min
     np.testing.assert_array_equal(state.counters.manual_resets < state.counters.trials, True)
+
+
+def test_the_diagnostics_of_a_trial_that_starts_in_the_goal(coasting):
+    trainer, step, state = coasting
+    state, m = run_steps(step, moving(trainer, state, 0.0, 0.0), T_FORWARD)
+    np.testing.assert_array_equal(m["curriculum/forward_in_goal"], 1.0)  # every new transition
+    assert m["curriculum/start_distance"][0] == 0.0  # the goal cell itself
+    assert np.isnan(m["curriculum/start_distance"][1:]).all()
+    start_c = m["curriculum/disc_prob"][0]
+    np.testing.assert_allclose(m["curriculum/trial_start_prob"][-1], start_c)
+    np.testing.assert_allclose(m["curriculum/calibration_gap"][-1], start_c - 1.0)
+    assert np.isnan(m["curriculum/calibration_gap"][:-1]).all()
