@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
@@ -204,11 +205,7 @@ def _misfit(saved: dict[str, tuple], wanted: dict[str, Any]) -> str | None:
             problems.append(f"{name} is not saved")
         elif saved[name] != tuple(leaf.shape):
             problems.append(f"{name} saved with shape {saved[name]}, this config needs {tuple(leaf.shape)}")
-            if name.endswith("_buffer.rows") and saved[name][-1] + 2 == leaf.shape[-1]:
-                problems[-1] += (
-                    " (saved before the buffers gained their 'step' and 'decisive' columns on 2026-12-18:"
-                    " its policies still evaluate, but training resumes only with the version that wrote it)"
-                )
+
     problems += [f"{name} is saved but this config has no such array" for name in saved if name not in wanted]
     if not problems:
         return None
@@ -228,12 +225,16 @@ def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: b
     if include_buffers:
         wanted["buffers"] = _flatten(shapes, buffers=True)
     where = f"checkpoint step {step} in {mngr.directory}"
-    missing = {}
+    missing, old_rows = {}, []
     for item, arrays in wanted.items():
         saved = _saved_shapes(mngr, step, item)
         if saved is None:
             raise CorruptCheckpoint(f"{where} is corrupt: the metadata of its {item!r} arrays cannot be read")
         missing.update({name: arrays.pop(name) for name in set(ADDED_LEAVES) - set(saved) if name in arrays})
+        for name, leaf in arrays.items():
+            if _is_old_rows(name, saved.get(name), leaf.shape):
+                arrays[name] = jax.ShapeDtypeStruct(saved[name], leaf.dtype, sharding=leaf.sharding)
+                old_rows.append(name)
         misfit = _misfit(saved, arrays)
         if misfit:
             raise CheckpointError(f"{where} does not fit this config: {misfit}")
@@ -248,8 +249,23 @@ def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: b
     arrays = dict(restored["state"])
     arrays.update({name: np.full(x.shape, ADDED_LEAVES[name], x.dtype) for name, x in missing.items()})
     if include_buffers:
-        arrays.update(restored["buffers"])
+        buffers = restored["buffers"]
+        arrays.update({k: _with_new_columns(v) if k in old_rows else v for k, v in buffers.items()})
     return _unflatten(arrays, template)
+
+
+def _is_old_rows(name: str, saved: tuple | None, wanted: tuple) -> bool:
+    """A buffer's rows saved before they gained their ``step`` and ``decisive`` columns (2026-12-18)."""
+    if not name.endswith("_buffer.rows") or saved is None:
+        return False
+    return tuple(saved[:-1]) == tuple(wanted[:-1]) and saved[-1] + 2 == wanted[-1]
+
+
+def _with_new_columns(rows):
+    """Old rows (..., trial, label) as today's (..., trial, step, label, decisive), the two new columns 0:
+    ``disc.balance=trial`` then draws an old transition as the paper's sampling does (itself)."""
+    zeros = jnp.zeros(rows.shape[:-1] + (1,), rows.dtype)
+    return jnp.concatenate([rows[..., :-1], zeros, rows[..., -1:], zeros], axis=-1)
 
 
 def restore_newest_intact(

@@ -229,3 +229,27 @@ def test_a_checkpoint_from_before_a_leaf_was_added_restores_it_as_a_fresh_state_
         restored.forward.actor_params["params"]["MLP_0"]["Dense_0"]["kernel"],
         state.forward.actor_params["params"]["MLP_0"]["Dense_0"]["kernel"],
     )
+
+
+def test_buffers_saved_before_their_step_and_decisive_columns_resume_with_them(tmp_path, monkeypatch):
+    trainer = Trainer(config_lib.load("tiny", ["seeds=1"]))
+    state = trainer.init_all()
+    state, _ = jax.jit(jax.vmap(trainer.chunk))(state)
+    rows = np.asarray(state.forward_buffer.rows)
+    old = np.concatenate([rows[..., :-3], rows[..., -2:-1]], axis=-1)  # (..., trial, label): the old layout
+    mngr = checkpoint_lib.manager(tmp_path, keep=1)
+    flatten = checkpoint_lib._flatten
+
+    def old_flatten(tree, buffers):
+        out = flatten(tree, buffers)
+        return {k: (old if k == ".forward_buffer.rows" else v) for k, v in out.items()}
+
+    monkeypatch.setattr(checkpoint_lib, "_flatten", old_flatten)
+    checkpoint_lib.save(mngr, 100, state, {}, include_buffers=True)
+    monkeypatch.setattr(checkpoint_lib, "_flatten", flatten)
+    restored = checkpoint_lib.restore(mngr, 100, trainer.init_all(), include_buffers=True)
+    got = restored.forward_buffer
+    for column in ("obs", "action", "reward", "next_obs", "terminal", "trial", "label"):
+        np.testing.assert_array_equal(getattr(got, column), getattr(state.forward_buffer, column))
+    np.testing.assert_array_equal(got.step, 0)
+    np.testing.assert_array_equal(got.decisive, 0)
