@@ -93,11 +93,11 @@ def add(buf: Buffer, tr: Transition, trial: jax.Array, write: jax.Array, step: j
             jnp.stack([jnp.asarray(x, jnp.float32) for x in scalars]),
         ]
     ).astype(jnp.float32)
-    step = write.astype(jnp.int32)
+    advance = write.astype(jnp.int32)
     return buf.replace(
         rows=buf.rows.at[i].set(jnp.where(write, row, buf.rows[i])),
-        ptr=(buf.ptr + step) % buf.capacity,
-        size=jnp.minimum(buf.size + step, buf.capacity),
+        ptr=(buf.ptr + advance) % buf.capacity,
+        size=jnp.minimum(buf.size + advance, buf.capacity),
     )
 
 

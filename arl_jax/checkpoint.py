@@ -205,7 +205,6 @@ def _misfit(saved: dict[str, tuple], wanted: dict[str, Any]) -> str | None:
             problems.append(f"{name} is not saved")
         elif saved[name] != tuple(leaf.shape):
             problems.append(f"{name} saved with shape {saved[name]}, this config needs {tuple(leaf.shape)}")
-
     problems += [f"{name} is saved but this config has no such array" for name in saved if name not in wanted]
     if not problems:
         return None

@@ -54,12 +54,9 @@ class MazeTask(Env):
         lengths = self.maze.path_lengths()
         table = np.zeros((self.maze.n_rows, self.maze.n_cols), np.float32)
         for r, c in np.ndindex(table.shape):
-            near = [lengths[n] for n in self._cells_around(r, c) if n in lengths]
+            near = [lengths[n] for n in self.maze.neighbours((r, c)) if n in lengths]
             table[r, c] = lengths.get((r, c), min(near, default=0) + 1)
         self._path_cells = jnp.asarray(table)
-
-    def _cells_around(self, row: int, col: int) -> list[tuple[int, int]]:
-        return [(row + dr, col + dc) for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1))]
 
     @abc.abstractmethod
     def at_rest(self, xy: jax.Array) -> EnvState:
