@@ -178,6 +178,11 @@ class Config:
     """Initial env steps with uniform random actions and no updates (fills the buffers)."""
     chunk_steps: int = 1_000
     """Env steps per compiled lax.scan call; must divide eval_every."""
+    scan_unroll: int = 1
+    """Steps per iteration of the chunk's loop (``lax.scan``'s ``unroll``): a speed option, same
+    algorithm. On an H100 at 10 seeds (maze2d_1way, deviceless count) 2 takes 192 kernels a step
+    and 4 takes 184, against 199, for a longer compile (the tiny config's: +35% CPU at 4); the
+    float results differ in the last bits (XLA fuses across steps). Not yet timed on a card."""
     chunk_auto: bool = True
     """On a CPU, shorten chunk_steps where a chunk would take over ~6 s (estimated from the step's
     FLOPs before compiling), so that progress shows and a stop comes within seconds."""
@@ -399,6 +404,7 @@ def validate(cfg: Config) -> None:
     need(cfg.batch_size >= 1, f"batch_size must be >= 1, got {cfg.batch_size}")
     need(cfg.warmup_steps >= 0, f"warmup_steps must be >= 0, got {cfg.warmup_steps}")
     need(cfg.chunk_steps >= 1, f"chunk_steps must be >= 1, got {cfg.chunk_steps}")
+    need(cfg.scan_unroll >= 1, f"scan_unroll must be >= 1, got {cfg.scan_unroll}")
     need(cfg.eval_every >= 1, f"eval_every must be >= 1, got {cfg.eval_every}")
     need(
         cfg.eval_every % cfg.chunk_steps == 0,

@@ -557,7 +557,9 @@ class Trainer:
             # One row per step: the scan writes each output with its own kernel, one per metric.
             return s, jnp.stack([metrics[k].astype(jnp.float32) for k in names])
 
-        state, rows = jax.lax.scan(body, state, None, length=self.cfg.chunk_steps)
+        state, rows = jax.lax.scan(
+            body, state, None, length=self.cfg.chunk_steps, unroll=self.cfg.scan_unroll
+        )
         return state, {k: rows[:, i] for i, k in enumerate(names)}
 
     def evaluate(self, state: TrainState, key: jax.Array, episodes: int | None = None) -> dict:

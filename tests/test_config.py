@@ -37,6 +37,7 @@ def test_unknown_key_names_the_valid_ones():
         ("seeds=0", "seeds"),
         ("batch_size=abc", "batch_size"),
         ("chunk_steps=3000", "chunk_steps"),
+        ("scan_unroll=0", "scan_unroll"),
         ("forward.learning_rate=-1", "learning_rate"),
         ("forward=3", "section"),
     ],

@@ -127,7 +127,7 @@ def test_buffers_that_cannot_fit_fail_with_a_clear_message():
         check_memory(trainer, jax.devices()[0])
 
 
-def test_stacked_roles_equal_updating_both_and_masking():
+def test_stacked_roles_and_an_unrolled_loop_equal_the_plain_step():
     # A band the untrained C (about 0.5) misses: the reset role acts too within these 100 steps.
     band = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9"]
     stacked = Trainer(config_lib.load("tiny", band))
@@ -141,6 +141,13 @@ def test_stacked_roles_equal_updating_both_and_masking():
     assert int(a.counters.env_steps[0]) == 100 and float(jnp.mean(a.counters.reset_steps)) > 0
     # Different sizes per role: both are updated.
     assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).stack_roles
+
+    # scan_unroll is a speed option: the same steps, so the same trials and states (XLA may fuse
+    # across the unrolled steps, which moves the last float bits). 100 steps by 3: a remainder.
+    c, _ = jax.jit(jax.vmap(Trainer(config_lib.load("tiny", [*band, "scan_unroll=3"])).chunk))(init)
+    chex.assert_trees_all_equal(a.counters, c.counters)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(c), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-4, atol=1e-5)
 
 
 @pytest.mark.slow  # an opt-in; about 60 s on two cores
