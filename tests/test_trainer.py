@@ -136,8 +136,7 @@ def test_stacked_roles_and_an_unrolled_loop_equal_the_plain_step():
     init = stacked.init_all()
     a, _ = jax.jit(jax.vmap(stacked.chunk))(init)
     b, _ = jax.jit(jax.vmap(both.chunk))(init)
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
-        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-4, atol=1e-5)
+    chex.assert_trees_all_close(a, b, rtol=1e-4, atol=1e-5)
     assert int(a.counters.env_steps[0]) == 100 and float(jnp.mean(a.counters.reset_steps)) > 0
     # Different sizes per role: both are updated.
     assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).stack_roles
@@ -146,8 +145,7 @@ def test_stacked_roles_and_an_unrolled_loop_equal_the_plain_step():
     # across the unrolled steps, which moves the last float bits).
     c, _ = jax.jit(jax.vmap(Trainer(config_lib.load("tiny", [*band, "scan_unroll=2"])).chunk))(init)
     chex.assert_trees_all_equal(a.counters, c.counters)
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(c), strict=True):
-        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-4, atol=1e-5)
+    chex.assert_trees_all_close(a, c, rtol=1e-4, atol=1e-5)
 
 
 @pytest.mark.slow  # an opt-in; about 60 s on two cores
