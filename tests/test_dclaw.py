@@ -150,7 +150,7 @@ def test_the_turns_two_line_search_steps_do_what_four_did():
                     (data.qpos.copy(), data.qvel.copy(), data.ctrl.copy(), data.qacc_warmstart.copy())
                 )
     assert len(states) >= 24
-    batch = [np.array(field) for field in zip(*states)]
+    batch = [np.array(field) for field in zip(*states, strict=True)]
     reference = mujoco.MjData(converged)
     expected = []
     for qpos, qvel, ctrl, warmstart in states:
