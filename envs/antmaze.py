@@ -55,8 +55,11 @@ def ant_maze_xml(maze: Maze, visuals: bool = False) -> str:
     Gym's and brax's gear 150 makes uniform random actions flip the ant within seconds (82% of
     steps on its back over 20 s, measured); at 30 N m none did.
 
-    For MJX speed, as brax's MJX ant: Newton with one iteration and four line-search steps, Euler
-    damping off, 0.01 s physics steps; contacts only between the torso and feet and the floor and
+    For MJX speed, as brax's MJX ant: Newton with one warm-started iteration, Euler damping off,
+    0.01 s physics steps, and one line-search step where brax allows four (under vmap MJX runs every
+    allowed one; against C MuJoCo's converged solve the other three changed neither a physics step's
+    nor an env step's mean error by more than 0.3%, over 800 states of random walking, 72% of them
+    in contact); contacts only between the torso and feet and the floor and
     walls, and per geom-type group only the 4 nearest candidate pairs (``max_geom_pairs``); no
     contact margin (MJX ignores it on box pairs, so C MuJoCo would differ). ``visuals`` adds the
     goal region as a translucent disc (rendering only).
@@ -83,7 +86,7 @@ def ant_maze_xml(maze: Maze, visuals: bool = False) -> str:
     return f"""
 <mujoco model="antmaze">
   <compiler angle="degree" inertiafromgeom="true"/>
-  <option timestep="0.01" iterations="1" ls_iterations="4">
+  <option timestep="0.01" iterations="1" ls_iterations="1">
     <flag eulerdamp="disable"/>
   </option>
   <custom>

@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from physics import converged_steps, mjx_steps, record
 
 import envs
 
@@ -127,3 +128,30 @@ def test_mjx_matches_c_mujoco_over_the_first_steps():
     # Contact-rich walking is chaotic (float32 against float64): the two drift apart by ~0.2 after
     # 2 s; over the first 0.25 s they must agree, which a model-level difference would break.
     assert worst < 0.03
+
+
+def test_one_line_search_step_does_what_four_did():
+    """From states of random walking (most in contact), the ant's one warm-started line-search step
+    is as close to C MuJoCo's converged solve (100 iterations, 50 line-search steps) over an env
+    step as brax's four were (why antmaze allows one: under vmap MJX runs every allowed one)."""
+    solver = 'iterations="1" ls_iterations="1"'
+    model, rng = ENV.mj_model, np.random.default_rng(0)
+    data = mujoco.MjData(model)
+    states, in_contact = [], 0
+    for i in range(4):
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = np.asarray(ENV.sample_valid_state(jax.random.PRNGKey(i)).data.qpos)
+        for t in range(120):
+            if t % 10 == 0:
+                data.ctrl[:] = rng.uniform(-1.0, 1.0, 8)
+            mujoco.mj_step(model, data)
+            if t % 10 == 9:
+                states.append(record(data))
+                in_contact += data.ncon > 0
+    assert in_contact > len(states) / 2
+    steps = ENV.n_substeps
+    expected = converged_steps(ENV.xml, solver, states, steps)
+    one = mjx_steps(ENV.xml, states, steps)
+    four = mjx_steps(ENV.xml.replace('ls_iterations="1"', 'ls_iterations="4"'), states, steps)
+    error_one, error_four = (np.abs(x - expected).mean() for x in (one, four))
+    assert error_one < 1.05 * error_four + 1e-6

@@ -8,9 +8,9 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from physics import converged_steps, mjx_steps, record
 
 import envs
-from envs.base import mjx
 from envs.dclaw import HIGH, LOW, MAX_JOINT_SPEED, RESET_POSE, SPLAY_POSE
 
 POSE = envs.make("dclaw_pose")
@@ -86,45 +86,28 @@ def test_a_scripted_sequence_turns_the_valve():
     assert bool(TURN.success(TURN.claw_state(jnp.asarray(RESET_POSE), jnp.float32(math.pi - 0.05))))
 
 
-def mjx_steps(model_xml: str, qpos, qvel, ctrl, warmstart, steps: int) -> np.ndarray:
-    """qpos after ``steps`` MJX physics steps of ``model_xml`` from each of a batch of states."""
-    model = mjx.put_model(mujoco.MjModel.from_xml_string(model_xml))
-    blank = mjx.make_data(model)
-
-    def one(q, v, c, w):
-        data = blank.replace(qpos=q, qvel=v, ctrl=c, qacc_warmstart=w)
-        return jax.lax.fori_loop(0, steps, lambda _, d: mjx.step(model, d), data).qpos
-
-    args = (qpos, qvel, ctrl, warmstart)
-    return np.asarray(jax.jit(jax.vmap(one))(*(jnp.asarray(a, jnp.float32) for a in args)))
-
-
 def test_the_pose_solver_lands_on_the_converged_answer_at_the_joint_limits():
     """The pose task's only constraints are joint limits: one Newton iteration from the
     unconstrained acceleration (no warm start) with one line-search step lands on C MuJoCo's
     converged solve (100 iterations, 50 line-search steps) with the fingers driven fast into
     their limits (2 warm-started iterations with 4 steps missed by 1e-3 rad on average)."""
-    assert 'iterations="1" ls_iterations="1"' in POSE.xml and 'warmstart="disable"' in POSE.xml
-    converged = mujoco.MjModel.from_xml_string(
-        POSE.xml.replace('iterations="1" ls_iterations="1"', 'iterations="100" ls_iterations="50"')
-    )
+    solver = 'iterations="1" ls_iterations="1"'
+    assert solver in POSE.xml and 'warmstart="disable"' in POSE.xml
     rng = np.random.default_rng(0)
     n, steps = 16, 40
     towards = rng.choice([-1.0, 1.0], (n, 9))
     qpos = np.where(towards > 0, HIGH - 0.02, LOW + 0.02)
     qvel = towards * rng.uniform(2.0, 8.0, (n, 9))
     ctrl = np.where(towards > 0, HIGH, LOW)
-    data = mujoco.MjData(converged)
-    expected, limited = [], 0
+    states = [(qpos[i], qvel[i], ctrl[i], np.zeros(9)) for i in range(n)]
+    data, limited = mujoco.MjData(POSE.mj_model), 0
     for i in range(n):
-        mujoco.mj_resetData(converged, data)
         data.qpos[:], data.qvel[:], data.ctrl[:] = qpos[i], qvel[i], ctrl[i]
         for _ in range(steps):
-            mujoco.mj_step(converged, data)
+            mujoco.mj_step(POSE.mj_model, data)
             limited += data.nefc > 0
-        expected.append(data.qpos.copy())
-    assert limited > 0.5 * n * steps  # the limits are engaged most of the time
-    error = np.abs(mjx_steps(POSE.xml, qpos, qvel, ctrl, np.zeros((n, 9)), steps) - np.array(expected))
+    assert limited > n * steps / 2  # the limits are engaged most of the time
+    error = np.abs(mjx_steps(POSE.xml, states, steps) - converged_steps(POSE.xml, solver, states, steps))
     assert error.mean() < 1e-4 and error.max() < 1e-2
 
 
@@ -132,11 +115,8 @@ def test_the_turns_two_line_search_steps_do_what_four_did():
     """With the fingertips pressing on the valve's prongs, MJX's third and fourth line-search steps
     change an env step (20 physics steps) by at most 1e-5 rad, and not its error against C
     MuJoCo's converged solve (why dclaw_turn allows two: under vmap MJX runs every allowed one)."""
-    assert 'ls_iterations="2"' in TURN.xml
+    solver = 'iterations="2" ls_iterations="2"'
     model, rng = TURN.mj_model, np.random.default_rng(1)
-    converged = mujoco.MjModel.from_xml_string(
-        TURN.xml.replace('iterations="2" ls_iterations="2"', 'iterations="100" ls_iterations="50"')
-    )
     data = mujoco.MjData(model)
     data.qpos[:9] = RESET_POSE
     states = []
@@ -146,23 +126,13 @@ def test_the_turns_two_line_search_steps_do_what_four_did():
         for t in range(80):
             mujoco.mj_step(model, data)
             if t % 10 == 9 and data.ncon > 0:
-                states.append(
-                    (data.qpos.copy(), data.qvel.copy(), data.ctrl.copy(), data.qacc_warmstart.copy())
-                )
+                states.append(record(data))
     assert len(states) >= 24
-    batch = [np.array(field) for field in zip(*states, strict=True)]
-    reference = mujoco.MjData(converged)
-    expected = []
-    for qpos, qvel, ctrl, warmstart in states:
-        reference.qpos[:], reference.qvel[:], reference.ctrl[:] = qpos, qvel, ctrl
-        reference.qacc_warmstart[:] = warmstart
-        for _ in range(20):
-            mujoco.mj_step(converged, reference)
-        expected.append(reference.qpos.copy())
-    two = mjx_steps(TURN.xml, *batch, 20)
-    four = mjx_steps(TURN.xml.replace('ls_iterations="2"', 'ls_iterations="4"'), *batch, 20)
+    expected = converged_steps(TURN.xml, solver, states, 20)
+    two = mjx_steps(TURN.xml, states, 20)
+    four = mjx_steps(TURN.xml.replace('ls_iterations="2"', 'ls_iterations="4"'), states, 20)
     assert np.abs(two - four).max() < 1e-4
-    error_two, error_four = (np.abs(x - np.array(expected)).mean() for x in (two, four))
+    error_two, error_four = (np.abs(x - expected).mean() for x in (two, four))
     assert error_two < 1.05 * error_four + 1e-7
 
 
