@@ -16,6 +16,10 @@ JOINT_NOISE = 0.1  # radians per hinge, and per quaternion component before norm
 STAND_HEIGHT = 0.6  # torso height of a fresh state; it settles onto its legs within a few steps
 GEAR = 30.0  # N m of torque at |action| = 1
 MAX_SPEED = 100.0  # |qvel| above this (m/s or rad/s) is an exploded state, treated like NaN
+# One line-search step where brax allows four: under vmap MJX runs every allowed one, and against C
+# MuJoCo's converged solve the other three changed a physics or env step's mean error by under 0.3%
+# (800 states of random walking, 72% in contact; tests/test_antmaze.py, RESULTS.md session 18).
+SOLVER = 'iterations="1" ls_iterations="1"'
 # Hinge angles of the standing pose (D4RL's init_qpos): hip, ankle for legs 1 to 4.
 STAND_JOINTS = (0.0, 1.0, 0.0, -1.0, 0.0, -1.0, 0.0, 1.0)
 
@@ -56,13 +60,10 @@ def ant_maze_xml(maze: Maze, visuals: bool = False) -> str:
     steps on its back over 20 s, measured); at 30 N m none did.
 
     For MJX speed, as brax's MJX ant: Newton with one warm-started iteration, Euler damping off,
-    0.01 s physics steps, and one line-search step where brax allows four (under vmap MJX runs every
-    allowed one; against C MuJoCo's converged solve the other three changed neither a physics step's
-    nor an env step's mean error by more than 0.3%, over 800 states of random walking, 72% of them
-    in contact); contacts only between the torso and feet and the floor and
-    walls, and per geom-type group only the 4 nearest candidate pairs (``max_geom_pairs``); no
-    contact margin (MJX ignores it on box pairs, so C MuJoCo would differ). ``visuals`` adds the
-    goal region as a translucent disc (rendering only).
+    0.01 s physics steps, and one line-search step (``SOLVER``); contacts only between the torso and
+    feet and the floor and walls, and per geom-type group only the 4 nearest candidate pairs
+    (``max_geom_pairs``); no contact margin (MJX ignores it on box pairs, so C MuJoCo would
+    differ). ``visuals`` adds the goal region as a translucent disc (rendering only).
     """
     walls = "\n".join(
         f'    <geom name="wall{i}" type="box" pos="{cx:.4f} {cy:.4f} {WALL_HALF_HEIGHT}"'
@@ -86,7 +87,7 @@ def ant_maze_xml(maze: Maze, visuals: bool = False) -> str:
     return f"""
 <mujoco model="antmaze">
   <compiler angle="degree" inertiafromgeom="true"/>
-  <option timestep="0.01" iterations="1" ls_iterations="1">
+  <option timestep="0.01" {SOLVER}>
     <flag eulerdamp="disable"/>
   </option>
   <custom>

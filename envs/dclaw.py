@@ -32,6 +32,19 @@ PRONG_RADIUS, PRONG_HALF_LENGTH, PRONG_OFFSET = 0.021, 0.035, 0.038
 PRONG_HEIGHT = PLATE_HEIGHT - 3 * LINK - TIP_RADIUS + 0.02 - PRONG_RADIUS
 
 
+# Newton settings per task for MJX speed, against C MuJoCo's converged solve (100 iterations, 50
+# line-search steps; tests/test_dclaw.py, benchmarks/RESULTS.md session 18). Under vmap MJX runs every
+# allowed line-search step. pose (joint limits are the only constraints): one iteration from the
+# unconstrained acceleration and one step land 150x closer to the converged answer on fingers driven
+# fast into their limits than 2 warm-started iterations with 4 steps did (6.8e-6 against 1.1e-3 rad),
+# as the point mass's do, for 44% fewer kernels. turn (fingertip-valve contacts): in contact the third
+# and fourth step moved an env step by at most 1.1e-5 rad, its error by 0.1%; 12% fewer kernels.
+SOLVER = {
+    "pose": ('iterations="1" ls_iterations="1"', ' warmstart="disable"'),
+    "turn": ('iterations="2" ls_iterations="2"', ""),
+}
+
+
 def _finger_xml(i: int) -> str:
     angle = 2 * math.pi * i / 3
     c, s = math.cos(angle), math.sin(angle)
@@ -64,16 +77,7 @@ def claw_xml(valve: bool) -> str:
     half-length 0.035 m) 120 degrees apart centred 0.038 m from the axis, and a hub: 0.48 kg.
     Contacts only between the fingertip links and the valve (no self-collision, no floor).
     Physics step 0.0025 s, Euler damping off (damping 0.1 on a 0.1 kg link at 2.5 ms is far from
-    needing implicit integration), and Newton settings chosen per task for MJX speed against C
-    MuJoCo's converged solve (100 iterations, 50 line-search steps):
-    - pose (joint limits are the only constraints): one iteration from the unconstrained
-      acceleration, one line-search step (under vmap MJX runs every allowed one). On fingers driven
-      fast into their limits this lands 150x closer to the converged answer than 2 warm-started
-      iterations with 4 steps did (6.8e-6 against 1.1e-3 rad mean over 40 steps), as the point
-      mass's does, for 44% fewer kernels a step;
-    - turn (fingertip-valve contacts): 2 warm-started iterations and 2 line-search steps. In states
-      in contact the third and fourth step moved an env step by at most 1.1e-5 rad and changed its
-      error against the converged solve by 0.1%; 12% fewer kernels a step.
+    needing implicit integration), Newton settings per task (``SOLVER``).
     """
     fingers = "".join(_finger_xml(i) for i in range(3))
     actuators = "\n".join(
@@ -96,8 +100,7 @@ def claw_xml(valve: bool) -> str:
       <geom name="hub" type="capsule" size="0.015 0.01" mass="0.06" conaffinity="1" rgba="0.6 0.6 0.6 1"/>
 {prongs}
     </body>"""
-    solver = 'iterations="2" ls_iterations="2"' if valve else 'iterations="1" ls_iterations="1"'
-    warmstart = "" if valve else ' warmstart="disable"'
+    solver, warmstart = SOLVER["turn" if valve else "pose"]
     return f"""
 <mujoco model="dclaw">
   <compiler angle="radian" autolimits="true"/>
