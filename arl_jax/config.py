@@ -167,6 +167,10 @@ class Config:
     """Seeds trained in parallel (vmapped)."""
     seed: int = 0
     """Base random seed; seed i of a run uses fold_in(PRNGKey(seed), i)."""
+    first_seed: int = 0
+    """Index i of the run's first seed: it trains seeds first_seed .. first_seed + seeds - 1, so the
+    seeds of one experiment can be split over programs or machines (``--seeds 1 --set
+    first_seed=3`` is seed 3 of a 10-seed run, with its keys)."""
     steps: int = 1_000_000
     """Env steps per seed."""
     devices: int | None = None
@@ -399,6 +403,7 @@ def validate(cfg: Config) -> None:
             raise ConfigError(message)
 
     need(cfg.seeds >= 1, f"seeds must be >= 1, got {cfg.seeds}")
+    need(cfg.first_seed >= 0, f"first_seed must be >= 0, got {cfg.first_seed}")
     need(cfg.devices is None or cfg.devices >= 1, f"devices must be >= 1 or unset, got {cfg.devices}")
     need(cfg.steps >= 1, f"steps must be >= 1, got {cfg.steps}")
     need(cfg.batch_size >= 1, f"batch_size must be >= 1, got {cfg.batch_size}")
@@ -503,6 +508,7 @@ class Derived:
 SHAPE_KEYS = (
     "env",
     "seeds",
+    "first_seed",
     "curriculum.sweep_lambda1",
     "curriculum.sweep_lambda2",
     "forward.hidden_sizes",

@@ -12,6 +12,8 @@ Makes, in ``--out`` (default: ``plots/`` beside the first run):
   reward, the discriminator's success probability where the reset phase ends, the share of trials
   that succeed and the reset phase's length, over env steps, as ``curves.png``; and
   ``diagnostics.md``, the same means (with SR and MR) at a few steps, one table per label.
+- ``seeds.md``: the same steps seed by seed (SR, AS, MR, trials and trials won, the curriculum's
+  diagnostics and the forward critic's): where a mean hides one seed's stall or cold start.
 - ``curriculum_<run>.png``: the discriminator's success probability over the maze at several points
   in training, with the allowed band [lambda1, lambda2] whitened (the paper's Fig. 4 and 5).
 """
@@ -192,6 +194,51 @@ def diagnostics_table(runs, points: int = 6) -> str:
             out.append(f"| {step:,} | " + " | ".join(cells) + " |")
         out.append("")
     return "\n".join(out)
+
+
+# (key, column, digits) of seeds.md: counts first, then the means since the last row.
+PER_SEED = [
+    ("eval/success_rate", "SR", 2),
+    ("eval/avg_steps", "AS", 0),
+    ("curriculum/manual_resets", "MR", 0),
+    ("curriculum/trials", "trials", 0),
+    ("curriculum/successes", "won", 0),
+    ("curriculum/reset_length", "reset len", 0),
+    ("curriculum/trial_start_prob", "C at start", 2),
+    ("curriculum/calibration_gap", "C - outcome", 2),
+    ("curriculum/forward_in_goal", "fwd in goal", 2),
+    ("curriculum/start_distance", "start dist", 1),
+    ("forward/q", "Q", 0),
+    ("eval/forward_q_bias", "Q bias", 1),
+    ("forward/entropy", "fwd entropy", 2),
+]
+
+
+def seeds_table(runs, points: int = 6) -> str:
+    """Per label, each seed's :data:`PER_SEED` values at ``points`` evenly spaced log steps (as
+    :func:`diagnostics_table`), seed by seed within each step; "-" where a value did not apply."""
+    per_label: dict = collections.defaultdict(lambda: collections.defaultdict(dict))
+    for meta, rows in runs:
+        for row in rows:
+            per_label[label_of(meta, row)][row["step"]][row["seed"]] = row
+    header = "| step | seed | " + " | ".join(title for _, title, _ in PER_SEED) + " |"
+    out = []
+    for label, by_step in sorted(per_label.items()):
+        steps = sorted(by_step)
+        picked = sorted({steps[round(i)] for i in np.linspace(0, len(steps) - 1, min(points, len(steps)))})
+        out += [f"### {label}", "", header, "| --- " * (len(PER_SEED) + 2) + "|"]
+        for step in picked:
+            for seed, row in sorted(by_step[step].items()):
+                cells = [_cell(row.get(key), digits) for key, _, digits in PER_SEED]
+                out.append(f"| {step:,} | {seed} | " + " | ".join(cells) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def _cell(value, digits: int) -> str:
+    if value is None or not np.isfinite(float(value)):
+        return "-"
+    return f"{float(value):.{digits}f}"
 
 
 def results_table(runs) -> list[dict]:
@@ -421,6 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     plot_curves(runs, out / "curves.png")
     plot_diagnostics(runs, out / "diagnostics.png")
     (out / "diagnostics.md").write_text(diagnostics_table(runs))
+    (out / "seeds.md").write_text(seeds_table(runs))
     table = results_table(runs)
     write_table(table, out)
     (out / "table2.md").write_text(table2(table))
@@ -428,6 +476,7 @@ def main(argv: list[str] | None = None) -> int:
         out / "curves.png",
         out / "diagnostics.png",
         out / "diagnostics.md",
+        out / "seeds.md",
         out / "results.md",
         out / "results.csv",
         out / "table2.md",

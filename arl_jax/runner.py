@@ -265,7 +265,7 @@ class Run:
         run_dir.write_meta(self.meta, grid)
 
         self.eval_base = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), EVAL_KEY_TAG)
-        self.seed_index = jnp.asarray(np.tile(np.arange(cfg.seeds), len(trainer.groups)))
+        self.seed_index = jnp.asarray(trainer.seed_indices())
         self.programs = programs_for(trainer, mesh)
         self.log = MetricLog(run_dir.metrics)
         self.state = trainer.init_all(mesh)

@@ -192,10 +192,16 @@ class Trainer:
 
     def seed_keys(self) -> jax.Array:
         """``[n_seeds, 2]``: seed i's key depends on the base seed and i only (not on the seed
-        count), and seed i of every group gets the same key, so groups are compared paired."""
+        count or ``first_seed``), and seed i of every group gets the same key, so groups are
+        compared paired."""
         base = jax.random.PRNGKey(self.cfg.seed)
-        index = jnp.tile(jnp.arange(self.cfg.seeds), len(self.groups))
-        return jax.vmap(lambda i: jax.random.fold_in(base, i))(index)
+        return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.asarray(self.seed_indices()))
+
+    def seed_indices(self) -> list[int]:
+        """``[n_seeds]``: each seed's index i in its group (from ``cfg.first_seed``), which its keys
+        and its rows in the metrics carry."""
+        first = self.cfg.first_seed
+        return [first + i for _ in self.groups for i in range(self.cfg.seeds)]
 
     def seed_groups(self) -> list[Group]:
         """``[n_seeds]``: the group of each seed in the program (``cfg.seeds`` in a row per group)."""

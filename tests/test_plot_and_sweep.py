@@ -54,6 +54,7 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
         "curves.png",
         "diagnostics.png",
         "diagnostics.md",
+        "seeds.md",
         "results.md",
         "results.csv",
         "table2.md",
@@ -68,6 +69,20 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
     assert data["ours [none]"]["reset/q"] and data["r3l"]["reset/q"]
     diagnostics = (tmp_path / "diagnostics.md").read_text()
     assert "### ours [0.3/0.7]" in diagnostics and "### r3l" in diagnostics and "\n| 400 | " in diagnostics
+    # Seed by seed: each of the 2 seeds of each label has its own row at the last step, with its
+    # counts as the metrics file holds them.
+    seeds = (tmp_path / "seeds.md").read_text()
+    last = {
+        (r["method"], r["range"], r["seed"]): r
+        for r in map(json.loads, (swept_run / "metrics.jsonl").read_text().splitlines())
+        if r["step"] == 400
+    }
+    section = seeds.split("### ours [0.3/0.7]")[1].split("###")[0]
+    rows = [line.split(" | ") for line in section.splitlines() if line.startswith("| 400 | ")]
+    assert [cells[1] for cells in rows] == ["0", "1"]
+    for cells in rows:
+        row = last[("ours", "0.3/0.7", int(cells[1]))]
+        assert cells[4] == f"{row['curriculum/manual_resets']}" and cells[5] == f"{row['curriculum/trials']}"
     # One curriculum figure per group whose reset phase reads a band: not ours' "none", not r3l.
     assert [p.name for p in tmp_path.glob("curriculum_*.png")] == [figure]
     table = (tmp_path / "results.md").read_text()

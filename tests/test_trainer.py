@@ -99,6 +99,15 @@ def test_chunk_compiles_once(tiny_cfg):
     assert np.isfinite(np.asarray(metrics["forward/critic_loss"])).any(axis=1).all()  # updates ran
 
 
+def test_first_seed_trains_a_later_seed_of_a_run_with_its_keys():
+    pair = Trainer(config_lib.load("tiny", ["seeds=2"]))
+    second = Trainer(config_lib.load("tiny", ["seeds=1", "first_seed=1"]))
+    np.testing.assert_array_equal(second.seed_keys()[0], pair.seed_keys()[1])
+    assert second.seed_indices() == [1] and pair.seed_indices() == [0, 1]
+    with pytest.raises(config_lib.ConfigError, match="first_seed must be >= 0"):
+        config_lib.load("tiny", ["first_seed=-1"])
+
+
 @pytest.mark.slow  # a seed in a larger program is also checked by test_method_sweep.py, by default
 def test_a_seed_alone_equals_the_same_seed_in_a_batch_of_ten(tiny_cfg):
     many = Trainer(config_lib.load("tiny", ["seeds=10"]))
