@@ -178,6 +178,12 @@ def _plot_panels(runs, panels: list[tuple[str, str, str]], columns: int) -> tupl
     return fig, axes
 
 
+def spread_steps(steps, points: int) -> list[int]:
+    """At most ``points`` of the log steps ``steps``, evenly spaced, the first and the last among them."""
+    steps = sorted(steps)
+    return sorted({steps[round(i)] for i in np.linspace(0, len(steps) - 1, min(points, len(steps)))})
+
+
 def diagnostics_table(runs, points: int = 6) -> str:
     """Per label, the mean over seeds of SR, MR and the diagnostics at ``points`` evenly spaced
     log steps (the first and the last among them)."""
@@ -186,8 +192,7 @@ def diagnostics_table(runs, points: int = 6) -> str:
     header = "| step | SR | MR | " + " | ".join(title for _, title in DIAGNOSTICS) + " |"
     out = []
     for label, metrics in sorted(data.items()):
-        steps = sorted(set().union(*(metrics[k] for k in keys)))
-        picked = sorted({steps[round(i)] for i in np.linspace(0, len(steps) - 1, min(points, len(steps)))})
+        picked = spread_steps(set().union(*(metrics[k] for k in keys)), points)
         out += [f"### {label}", "", header, "| --- " * (len(keys) + 1) + "|"]
         for step in picked:
             cells = [f"{np.mean(metrics[k][step]):.3g}" if metrics[k].get(step) else "-" for k in keys]
@@ -196,7 +201,8 @@ def diagnostics_table(runs, points: int = 6) -> str:
     return "\n".join(out)
 
 
-# (key, column, digits) of seeds.md: counts first, then the means since the last row.
+# (key, column, digits) of seeds.md: evaluations at the row's step and counts so far, then means since
+# the last row.
 PER_SEED = [
     ("eval/success_rate", "SR", 2),
     ("eval/avg_steps", "AS", 0),
@@ -224,8 +230,7 @@ def seeds_table(runs, points: int = 6) -> str:
     header = "| step | seed | " + " | ".join(title for _, title, _ in PER_SEED) + " |"
     out = []
     for label, by_step in sorted(per_label.items()):
-        steps = sorted(by_step)
-        picked = sorted({steps[round(i)] for i in np.linspace(0, len(steps) - 1, min(points, len(steps)))})
+        picked = spread_steps(by_step, points)
         out += [f"### {label}", "", header, "| --- " * (len(PER_SEED) + 2) + "|"]
         for step in picked:
             for seed, row in sorted(by_step[step].items()):
