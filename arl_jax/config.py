@@ -198,6 +198,11 @@ class Config:
     """Each step, one SAC update of the role that acted (selected per seed) instead of updating both
     roles and discarding one: the same result for half the SAC work. Needs equal network sizes and
     Adam betas for both roles (otherwise both are updated)."""
+    stack_learners: bool = True
+    """With ``stack_roles``, the acting role's twin critic, the discriminator and RND's predictor
+    (and fixed target) take their gradients from one stacked pass (``ensemble.update_together``):
+    the same losses and gradients in fewer, larger matmuls (on an H100 at 10 seeds, 178 kernels a
+    step against 199). Needs equal hidden sizes for the three (otherwise each is updated alone)."""
     compute_dtype: str = "float32"
     """Dtype of every network's matmuls and activations: float32, or bfloat16 (opt-in: changes
     results; parameters, Adam moments, targets and losses stay float32). Its effect on learning and

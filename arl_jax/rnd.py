@@ -97,6 +97,17 @@ class RND:
             return jnp.mean(self._error(params, state.target_params, obs))
 
         loss, grads = jax.value_and_grad(loss_fn)(state.predictor_params)
+        return self.apply_grads(state, grads, loss)
+
+    def target_embedding(self, state: RNDState, obs: jax.Array) -> jax.Array:
+        return jax.lax.stop_gradient(self.target.apply(state.target_params, obs))
+
+    @staticmethod
+    def loss_of_prediction(prediction: jax.Array, target: jax.Array) -> jax.Array:
+        return jnp.mean(jnp.sum((prediction - target) ** 2, axis=-1))
+
+    @step_scope("rnd_update")
+    def apply_grads(self, state: RNDState, grads, loss):
         updates, opt_state = self.optimizer.update(grads, state.opt_state)
         params = optax.apply_updates(state.predictor_params, updates)
         return state.replace(predictor_params=params, opt_state=opt_state), {"loss": loss}

@@ -55,6 +55,7 @@ class SAC:
     ):
         """``entropy_backup`` applies where ``cfg.entropy_backup`` is unset (the caller's default)."""
         self.cfg = cfg
+        self.dtype = dtype
         self.entropy_backup = entropy_backup if cfg.entropy_backup is None else cfg.entropy_backup
         self.obs_size = obs_size
         self.action_size = action_size
@@ -115,9 +116,10 @@ class SAC:
     def td_target(self, state: SACState, batch: Transition, key: jax.Array, hyper: SACHyper) -> jax.Array:
         """The critics' regression target ``[B]``: r + gamma (1 - terminal) (min Q_target(s', a') -
         alpha log pi(a'|s')), a' ~ pi(.|s') drawn with ``key``, clipped to ``hyper.target_max``."""
-        return self._td_target(state, batch, key, hyper)[0]
+        return self.td_target_and_clipped(state, batch, key, hyper)[0]
 
-    def _td_target(self, state: SACState, batch: Transition, key: jax.Array, hp: SACHyper):
+    def td_target_and_clipped(self, state: SACState, batch: Transition, key: jax.Array, hp: SACHyper):
+        """``td_target`` and where its clip applied ``[B]``."""
         mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
         next_action, next_logp = sample_tanh_gaussian(mean, log_std, key)
         next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
@@ -131,21 +133,33 @@ class SAC:
         (default: this learner's config)."""
         hp = self.hyper() if hyper is None else hyper
 
+        key_next, key_pi = jax.random.split(key)
+        with step_scope("critic"):
+            target, clipped = self.td_target_and_clipped(state, batch, key_next, hp)
+            (critic_loss, q), critic_grads = jax.value_and_grad(self.critic_loss, has_aux=True)(
+                state.critic_params, batch, target
+            )
+        return self.apply_critic_grads(state, batch, key_pi, hp, critic_grads, critic_loss, q, clipped)
+
+    def critic_loss(self, params, batch: Transition, target: jax.Array):
+        """The twin critics' mean squared TD error against ``target``, and their values ``[2, B]``."""
+        return self.critic_loss_of_q(self.critic.apply(params, batch.obs, batch.action), target)
+
+    @staticmethod
+    def critic_loss_of_q(q: jax.Array, target: jax.Array):
+        return 0.5 * jnp.mean(jnp.sum((q - target) ** 2, axis=0)), q
+
+    def apply_critic_grads(
+        self, state: SACState, batch, key_pi, hp: SACHyper, critic_grads, critic_loss, q, clipped
+    ):
+        """The rest of an update once the critics' gradients are known: their step, the actor's
+        step against the new critics, the Polyak target update."""
+
         def step(params, grads, opt_state):
             direction, opt_state = self.optimizer.update(grads, opt_state)
             return jax.tree.map(lambda p, d: p - hp.learning_rate * d, params, direction), opt_state
 
-        key_next, key_pi = jax.random.split(key)
         with step_scope("critic"):
-            target, clipped = self._td_target(state, batch, key_next, hp)
-
-            def critic_loss_fn(params):
-                q = self.critic.apply(params, batch.obs, batch.action)  # [2, B]
-                return 0.5 * jnp.mean(jnp.sum((q - target) ** 2, axis=0)), q
-
-            (critic_loss, q), critic_grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(
-                state.critic_params
-            )
             critic_params, critic_opt_state = step(state.critic_params, critic_grads, state.critic_opt_state)
 
         with step_scope("actor"):

@@ -18,12 +18,13 @@ from flax import struct
 
 import envs
 from arl_jax import buffer as buffer_lib
+from arl_jax import ensemble
 from arl_jax.config import Config, buffer_capacity, derived, with_buffer_capacity
 from arl_jax.curriculum import FORWARD, RESET, Curriculum, Group, Limits, Methods, Signals, program_groups
 from arl_jax.discriminator import Discriminator, DiscriminatorState
 from arl_jax.rnd import RND, RNDState
 from arl_jax.rollout import evaluate_policy, soft_return, soft_return_horizon
-from arl_jax.sac import SAC, SACState, Transition
+from arl_jax.sac import SAC, SACHyper, SACState, Transition
 from arl_jax.scopes import step_scope
 from arl_jax.sharding import seed_sharding
 from arl_jax.trees import select_tree
@@ -179,6 +180,11 @@ class Trainer:
             cfg.forward.adam_b1,
             cfg.forward.adam_b2,
         ) == (cfg.reset.hidden_sizes, cfg.reset.adam_b1, cfg.reset.adam_b2)
+        self.stack_learners = (
+            cfg.stack_learners
+            and self.stack_roles
+            and ensemble.can_stack(self.forward_sac, self.disc, self.rnd)
+        )
 
     @property
     def n_seeds(self) -> int:
@@ -450,13 +456,31 @@ class Trainer:
 
         forward_batch, labels = buffer_lib.sample(forward_buffer, keys.forward_batch, cfg.batch_size)
         reset_batch, _ = buffer_lib.sample(reset_buffer, keys.reset_batch, cfg.batch_size)
-        new_disc, disc_metrics = self.disc.update(
-            state.disc, *self._disc_batch(keys, phase, trial, written, forward_batch, labels)
-        )
-        (new_forward, forward_metrics), (new_reset, reset_metrics) = self._update_policies(
-            state, keys, forward_now, forward_batch, reset_batch
-        )
-        new_rnd, rnd_metrics = self.rnd.update(written.rnd, reset_batch.next_obs)
+        disc_batch = self._disc_batch(keys, phase, trial, written, forward_batch, labels)
+        if self.stack_learners:
+            role, batch, key, hyper = self._acting_role(state, keys, forward_now, forward_batch, reset_batch)
+            (new_forward, forward_metrics), (new_disc, disc_metrics), (new_rnd, rnd_metrics) = (
+                ensemble.update_together(
+                    self.forward_sac,
+                    self.disc,
+                    self.rnd,
+                    role,
+                    batch,
+                    key,
+                    hyper,
+                    state.disc,
+                    disc_batch,
+                    written.rnd,
+                    reset_batch.next_obs,
+                )
+            )
+            new_reset, reset_metrics = new_forward, forward_metrics
+        else:
+            new_disc, disc_metrics = self.disc.update(state.disc, *disc_batch)
+            (new_forward, forward_metrics), (new_reset, reset_metrics) = self._update_policies(
+                state, keys, forward_now, forward_batch, reset_batch
+            )
+            new_rnd, rnd_metrics = self.rnd.update(written.rnd, reset_batch.next_obs)
         learned = state.replace(
             forward=select_tree(update_forward, new_forward, state.forward),
             reset=select_tree(update_reset, new_reset, state.reset),
@@ -499,22 +523,30 @@ class Trainer:
     def _update_policies(self, state, keys: StepKeys, forward_now, forward_batch, reset_batch):
         """Both SAC updates' results: with stacked roles, one update of the role that acted (picked
         per seed) serves both, for half the work."""
-        reset_hyper = self.reset_sac.hyper()
-        if self.mixed_reset_critics:
-            plain = self.methods.pick(state.curriculum.method, lambda r: jnp.float32(r.plain_reset_critic))
-            reset_hyper = reset_hyper.replace(entropy_backup=1.0 - plain)
         if self.stack_roles:
-            role = select_tree(forward_now, state.forward, state.reset)
             result = self.forward_sac.update(
-                role,
-                select_tree(forward_now, forward_batch, reset_batch),
-                jnp.where(forward_now, keys.forward_update, keys.reset_update),
-                select_tree(forward_now, self.forward_sac.hyper(), reset_hyper),
+                *self._acting_role(state, keys, forward_now, forward_batch, reset_batch)
             )
             return result, result
         forward = self.forward_sac.update(state.forward, forward_batch, keys.forward_update)
-        reset = self.reset_sac.update(state.reset, reset_batch, keys.reset_update, reset_hyper)
+        reset = self.reset_sac.update(state.reset, reset_batch, keys.reset_update, self._reset_hyper(state))
         return forward, reset
+
+    def _reset_hyper(self, state: TrainState) -> SACHyper:
+        hyper = self.reset_sac.hyper()
+        if self.mixed_reset_critics:
+            plain = self.methods.pick(state.curriculum.method, lambda r: jnp.float32(r.plain_reset_critic))
+            hyper = hyper.replace(entropy_backup=1.0 - plain)
+        return hyper
+
+    def _acting_role(self, state: TrainState, keys: StepKeys, forward_now, forward_batch, reset_batch):
+        """The role that acted, per seed: its SAC state, batch, update key and hyperparameters."""
+        return (
+            select_tree(forward_now, state.forward, state.reset),
+            select_tree(forward_now, forward_batch, reset_batch),
+            jnp.where(forward_now, keys.forward_update, keys.reset_update),
+            select_tree(forward_now, self.forward_sac.hyper(), self._reset_hyper(state)),
+        )
 
     @step_scope("step_metrics")
     def step_metrics(

@@ -8,18 +8,22 @@
 # buffers, evaluate and copy) and leaves in $OUT: ours_1way/, window_1way/ and table2_4way/ (each
 # run's log and metrics gzipped, copied every 30 s by paper_run.sh), table2.md of ours_1way and table2_4way, and
 # grids.tgz (each run's config.json and curriculum_grid, so the figures can be drawn where they
-# land): eight files, what a call may return.
-#   bash benchmarks/maze_runs_gpu.sh BUDGET_S      (carry .wheels)
+# land): eight files, what a call may return. With --versus DIR (an earlier commit's checkout,
+# carried), the first call times DIR's 10-seed step against this one's first (time_versus.sh, about
+# a minute; its rows go into grids.tgz as versus.txt) and trains in what is left.
+#   bash benchmarks/maze_runs_gpu.sh BUDGET_S [--versus DIR]      (carry .wheels and DIR)
 # Steps: 1M for ours, 500k for the five methods (their 50 seeds' buffers, saved at every stop, stay
 # about 2.8 GB).
 set -uo pipefail
-budget=${1:?seconds this call may take}
+budget=${1:?seconds this call may take}; versus=
+[ "${2:-}" != --versus ] || versus=${3:?--versus needs a directory}
 export PYTHONPATH=/tmp/site:$PWD JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 if [ ! -d /tmp/site/mujoco ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .wheels/*.whl
   nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv,noheader
 fi
+[ -z "$versus" ] || [ -d /tmp/arl_runs ] || bash benchmarks/time_versus.sh "$versus" /tmp/versus.txt
 source "$(dirname "$0")/start_mps.sh"
 runs=/tmp/arl_runs
 left=$((budget - SECONDS))
@@ -35,5 +39,7 @@ wait
 python3 -m arl_jax.plot "$runs/ours_1way" "$runs/table2_4way" --out /tmp/plots > /dev/null \
   && cp /tmp/plots/table2.md "$OUT/" && cat /tmp/plots/table2.md
 rm -f "$OUT"/*/config.json
-tar czf "$OUT/grids.tgz" -C "$runs" {ours_1way,window_1way,table2_4way}/{config.json,curriculum_grid} 2>/dev/null
+cp /tmp/versus.txt "$runs/" 2>/dev/null
+tar czf "$OUT/grids.tgz" -C "$runs" {ours_1way,window_1way,table2_4way}/{config.json,curriculum_grid} \
+  $(cd "$runs" && ls versus.txt 2>/dev/null) 2>/dev/null
 nvidia-smi --query-gpu=name,memory.used --format=csv,noheader

@@ -31,14 +31,7 @@ if [ ! -d /tmp/site/mujoco ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .wheels/*.whl
   nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv,noheader
 fi
-if [ -n "$versus" ]; then
-  for tree in "$(cd "$versus" && pwd)" "$PWD"; do
-    echo "== $tree ($(cat "$tree/.commit" 2>/dev/null || git -C "$tree" rev-parse --short HEAD 2>/dev/null))"
-    (cd "$tree" && PYTHONPATH=/tmp/site:$tree python3 benchmarks/throughput.py --env maze2d_1way --seeds 10 \
-      --chunk 100 --repeats 3 --capacity 100000)
-  done > "$OUT/versus.txt" 2>&1
-  grep -v '^{' "$OUT/versus.txt" | grep -v -i warp
-fi
+[ -z "$versus" ] || bash benchmarks/time_versus.sh "$versus" "$OUT/versus.txt"
 if [ -n "$throughput" ]; then
   python3 benchmarks/throughput.py --env maze2d_4way --seeds 10 --chunk 100 --repeats 3 \
     --capacity 200000 --methods ours,r3l,lnt,reset_rl,oracle_rl --hlo-dir /tmp/hlo \
