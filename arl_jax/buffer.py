@@ -78,9 +78,9 @@ def add(buf: Buffer, tr: Transition, trial: jax.Array, write: jax.Array, step: j
     """Write one transition, the ``step``-th of trial ``trial``, at ``ptr`` if ``write``; otherwise
     leave the buffer as it is.
 
-    The row at ``ptr`` is rewritten with its own contents when not writing, so
-    a full ring never loses its oldest transition to a skipped write. Trial ids and
-    steps are stored as float32: exact up to 2**24.
+    A skipped write goes to a slot past the end, which the scatter drops (no read of the old row:
+    one kernel on a GPU, not two), so a full ring never loses its oldest transition to it. Trial
+    ids and steps are stored as float32: exact up to 2**24.
     """
     i = buf.ptr
     scalars = [tr.terminal, trial, step, UNLABELLED, 0]
@@ -95,7 +95,7 @@ def add(buf: Buffer, tr: Transition, trial: jax.Array, write: jax.Array, step: j
     ).astype(jnp.float32)
     advance = write.astype(jnp.int32)
     return buf.replace(
-        rows=buf.rows.at[i].set(jnp.where(write, row, buf.rows[i])),
+        rows=buf.rows.at[jnp.where(write, i, buf.capacity)].set(row, mode="drop"),
         ptr=(buf.ptr + advance) % buf.capacity,
         size=jnp.minimum(buf.size + advance, buf.capacity),
     )
@@ -118,9 +118,10 @@ def relabel(
     decisive = jnp.where(jnp.any(in_goal), jnp.argmax(in_goal) + 1, length).astype(jnp.float32)
     new = jnp.stack([label.astype(jnp.float32), decisive])
     columns = jnp.asarray([label_at, buf.span("decisive").start])
-    old = buf.rows[slots[:, None], columns]
-    values = jnp.where(mask[:, None], new, old)
-    return buf.replace(rows=buf.rows.at[slots[:, None], columns].set(values))
+    # Slots outside the trial go past the end, where the scatter drops them.
+    targets = jnp.where(mask, slots, buf.capacity)
+    values = jnp.broadcast_to(new, (window, 2))
+    return buf.replace(rows=buf.rows.at[targets[:, None], columns].set(values, mode="drop"))
 
 
 @step_scope("sample_labelled")

@@ -87,24 +87,29 @@ def update_together(
     predictor's gradients from one stacked pass (the actor's step follows the critics' as in
     ``SAC.update``)."""
     key_next, key_pi = jax.random.split(key)
-    target, clipped = sac.td_target_and_clipped(role, batch, key_next, hyper)
+    next_action, next_logp = sac.next_action(role, batch, key_next)
     obs, action, label, weight = disc_batch
     critic_in = jnp.concatenate([batch.obs, batch.action], axis=-1)
+    target_in = jnp.concatenate([batch.next_obs, next_action], axis=-1)
     rnd_in = _pad(rnd_obs, 1, critic_in.shape[-1])
-    inputs = jnp.stack([critic_in, critic_in, jnp.concatenate([obs, action], axis=-1), rnd_in, rnd_in])
-    rnd_target = dense_layers(jax.lax.stop_gradient(rnd_state.target_params))
+    disc_in = jnp.concatenate([obs, action], axis=-1)
+    inputs = jnp.stack([critic_in, critic_in, disc_in, rnd_in, rnd_in, target_in, target_in])
+    # Members that take no gradient: RND's fixed target and the target critics.
+    fixed = [dense_layers(rnd_state.target_params), dense_layers(role.target_critic_params)]
+    fixed = jax.lax.stop_gradient(fixed)
 
     def loss_fn(critic_params, disc_params, predictor_params):
         members = [dense_layers(critic_params), dense_layers(disc_params), dense_layers(predictor_params)]
-        out = stacked_mlp([*members, rnd_target], inputs, sac.dtype)
+        out = stacked_mlp([*members, *fixed], inputs, sac.dtype)
+        target, clipped = sac.backup(batch, jax.lax.stop_gradient(out[5:7, :, 0]), next_logp, hyper)
         critic_loss, q = sac.critic_loss_of_q(out[:2, :, 0], target)
         disc_loss, logits = disc.loss_of_logits(out[2, :, 0], label, weight)
         rnd_loss = rnd.loss_of_prediction(out[3], jax.lax.stop_gradient(out[4]))
-        return critic_loss + disc_loss + rnd_loss, (critic_loss, q, disc_loss, logits, rnd_loss)
+        return critic_loss + disc_loss + rnd_loss, (critic_loss, q, clipped, disc_loss, logits, rnd_loss)
 
     with step_scope("stacked_update"):
         grad = jax.grad(loss_fn, argnums=(0, 1, 2), has_aux=True)
-        (critic_g, disc_g, predictor_g), (critic_loss, q, disc_loss, logits, rnd_loss) = grad(
+        (critic_g, disc_g, predictor_g), (critic_loss, q, clipped, disc_loss, logits, rnd_loss) = grad(
             role.critic_params, disc_state.params, rnd_state.predictor_params
         )
     return (

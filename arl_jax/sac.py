@@ -120,10 +120,20 @@ class SAC:
 
     def td_target_and_clipped(self, state: SACState, batch: Transition, key: jax.Array, hp: SACHyper):
         """``td_target`` and where its clip applied ``[B]``."""
+        next_action, next_logp = self.next_action(state, batch, key)
+        next_qs = self.critic.apply(state.target_critic_params, batch.next_obs, next_action)
+        return self.backup(batch, next_qs, next_logp, hp)
+
+    def next_action(self, state: SACState, batch: Transition, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """a' ~ pi(.|s') for the TD target, and log pi(a'|s')."""
         mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
-        next_action, next_logp = sample_tanh_gaussian(mean, log_std, key)
-        next_q = self.q_value(state.target_critic_params, batch.next_obs, next_action)
-        next_q = next_q - hp.entropy_backup * hp.alpha * next_logp
+        return sample_tanh_gaussian(mean, log_std, key)
+
+    @staticmethod
+    def backup(batch: Transition, next_qs: jax.Array, next_logp: jax.Array, hp: SACHyper):
+        """The TD target from the target critics' values ``[2, B]`` at (s', a'), and where its clip
+        applied."""
+        next_q = jnp.min(next_qs, axis=0) - hp.entropy_backup * hp.alpha * next_logp
         target = batch.reward + hp.discount * (1.0 - batch.terminal) * next_q
         clipped = target > hp.target_max
         return jax.lax.stop_gradient(jnp.minimum(target, hp.target_max)), clipped
