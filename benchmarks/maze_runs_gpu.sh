@@ -9,8 +9,9 @@
 # run's log and metrics gzipped, copied every 30 s by paper_run.sh), table2.md of ours_1way and table2_4way, and
 # grids.tgz (each run's config.json and curriculum_grid, so the figures can be drawn where they
 # land): eight files, what a call may return. With --versus DIR (an earlier commit's checkout,
-# carried), the first call times DIR's 10-seed step against this one's, and this one's with
-# scan_unroll=4, first (time_versus.sh, about 90 s; its rows go into grids.tgz as versus.txt) and trains in what is left.
+# carried), the first call times DIR's 10- and 100-seed step against this one's, and this one's
+# with scan_unroll=4 (time_versus.sh, about 2 minutes; its rows go into grids.tgz as versus.txt),
+# then trains in what is left.
 #   bash benchmarks/maze_runs_gpu.sh BUDGET_S [--versus DIR]      (carry .wheels and DIR)
 # Steps: 1M for ours, 500k for the five methods (their 50 seeds' buffers, saved at every stop, stay
 # about 2.8 GB).

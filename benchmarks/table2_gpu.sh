@@ -8,9 +8,9 @@
 # figure in $OUT (the first call also the optimized HLO of the largest programs, train_hlo.tgz),
 # and with --throughput the rows in $OUT/methods_throughput.txt and their optimized
 # HLO in $OUT/hlo.tar (few files: a call returns at most eight).
-# With --versus DIR (a checkout of an earlier commit, carried), the call first times the 10-seed
-# maze2d step of DIR's code and of this one on the same card (benchmarks/throughput.py, about a
-# minute for both), rows in $OUT/versus.txt: a change's speed measured before and after.
+# With --versus DIR (a checkout of an earlier commit, carried), the call first times the 10- and
+# 100-seed maze2d step of DIR's code and of this one on the same card (time_versus.sh, about 80 s
+# for both), rows in $OUT/versus.txt: a change's speed measured before and after.
 #   bash benchmarks/table2_gpu.sh BUDGET_S [--throughput] [--versus DIR]   (under the call's limit: see paper_run.sh)
 # BUDGET_S about 90 s under the call's limit (510 for 600): the stop saves 50 seeds' buffers (about
 # 2.6 GB), evaluates and plots after the budget; on the CPU the stop alone took 19 s.
