@@ -184,8 +184,8 @@ class Config:
     """Env steps per compiled lax.scan call; must divide eval_every."""
     scan_unroll: int = 1
     """Steps per iteration of the chunk's loop (``lax.scan``'s ``unroll``): a speed option, same
-    algorithm. On an H100 at 10 seeds (maze2d_1way, deviceless count) 2 takes 164 kernels a step
-    and 4 takes 157, against 168, for a longer compile (the tiny config's: +35% CPU at 4); the
+    algorithm. On an H100 at 10 seeds (maze2d_1way, deviceless count) 2 takes 167 kernels a step
+    and 4 takes 160, against 169, for a longer compile (the tiny config's: +35% CPU at 4); the
     float results differ in the last bits (XLA fuses across steps). Not yet timed on a card."""
     chunk_auto: bool = True
     """On a CPU, shorten chunk_steps where a chunk would take over ~6 s (estimated from the step's
@@ -202,7 +202,7 @@ class Config:
     """With ``stack_roles``, the acting role's twin critic and its target critics, the
     discriminator and RND's predictor and fixed target run as one stacked MLP pass for their
     gradients and TD target (``ensemble.update_together``): the same losses and gradients in fewer,
-    larger matmuls (on an H100 at 10 seeds, maze2d_1way, deviceless count: 168 kernels a step
+    larger matmuls (on an H100 at 10 seeds, maze2d_1way, deviceless count: 169 kernels a step
     against 193). Needs equal hidden sizes for the three learners (otherwise each updates alone)."""
     compute_dtype: str = "float32"
     """Dtype of every network's matmuls and activations: float32, or bfloat16 (opt-in: changes
