@@ -74,7 +74,7 @@ class RND:
 
     def _error(self, predictor_params, target_params, obs: jax.Array) -> jax.Array:
         target = jax.lax.stop_gradient(self.target.apply(target_params, obs))
-        return jnp.sum((self.predictor.apply(predictor_params, obs) - target) ** 2, axis=-1)
+        return _squared_error(self.predictor.apply(predictor_params, obs), target)
 
     def bonus(self, state: RNDState, obs: jax.Array) -> jax.Array:
         """Raw prediction error per state, ``[...]``."""
@@ -99,15 +99,17 @@ class RND:
         loss, grads = jax.value_and_grad(loss_fn)(state.predictor_params)
         return self.apply_grads(state, grads, loss)
 
-    def target_embedding(self, state: RNDState, obs: jax.Array) -> jax.Array:
-        return jax.lax.stop_gradient(self.target.apply(state.target_params, obs))
-
     @staticmethod
     def loss_of_prediction(prediction: jax.Array, target: jax.Array) -> jax.Array:
-        return jnp.mean(jnp.sum((prediction - target) ** 2, axis=-1))
+        """The predictor's loss: the batch's mean squared error to the target's embedding."""
+        return jnp.mean(_squared_error(prediction, target))
 
     @step_scope("rnd_update")
     def apply_grads(self, state: RNDState, grads, loss):
         updates, opt_state = self.optimizer.update(grads, state.opt_state)
         params = optax.apply_updates(state.predictor_params, updates)
         return state.replace(predictor_params=params, opt_state=opt_state), {"loss": loss}
+
+
+def _squared_error(prediction: jax.Array, target: jax.Array) -> jax.Array:
+    return jnp.sum((prediction - target) ** 2, axis=-1)
