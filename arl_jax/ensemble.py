@@ -138,9 +138,9 @@ def update_together(
     rnd_in = _pad(rnd_obs, 1, critic_in.shape[-1])
     disc_in = jnp.concatenate([obs, action], axis=-1)
     inputs = jnp.stack([critic_in, critic_in, disc_in, rnd_in, rnd_in, target_in, target_in])
-    # Members that take no gradient: RND's fixed target and the target critics.
+    # Members that take no gradient (constants to loss_fn, after the trained ones in the stack):
+    # RND's fixed target and the target critics.
     fixed = [dense_layers(rnd_state.target_params), dense_layers(role.target_critic_params)]
-    fixed = jax.lax.stop_gradient(fixed)
 
     def loss_fn(critic_params, disc_params, predictor_params):
         members = [dense_layers(critic_params), dense_layers(disc_params), dense_layers(predictor_params)]
