@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-COMPUTE_DTYPES = ("float32", "bfloat16")
+COMPUTE_DTYPES = ("auto", "float32", "bfloat16")
 TRIAL_ENDS = ("horizon", "first_success")
 REWARD_SCALES = ("recent", "all_time", "raw")
 DISC_BALANCES = ("transition", "trial")
@@ -80,9 +80,10 @@ class DiscriminatorConfig:
     """Hidden layer widths."""
     learning_rate: float = 1e-4
     """RMSprop learning rate."""
-    window: int = 0
-    """Train on the newest ``window`` labelled forward transitions only, so old labels age out;
-    0: on all of the forward buffer (the paper's)."""
+    window: int = 50_000
+    """Train on the newest ``window`` labelled forward transitions only (50,000: the last 100
+    trials of 500 steps), so old labels age out and C follows the forward policy as it improves;
+    0: on all of the forward buffer (the paper's). Why the default differs: README, where we differ."""
     balance: str = "transition"
     """How C's batch weighs its data: transition (each labelled transition alike: the paper's) or
     trial (each trial alike, spread over its steps up to and including its first step into the
@@ -204,10 +205,10 @@ class Config:
     gradients and TD target (``ensemble.update_together``): the same losses and gradients in fewer,
     larger matmuls (on an H100 at 10 seeds, maze2d_1way, deviceless count: 169 kernels a step
     against 193). Needs equal hidden sizes for the three learners (otherwise each updates alone)."""
-    compute_dtype: str = "float32"
-    """Dtype of every network's matmuls and activations: float32, or bfloat16 (opt-in: changes
-    results; parameters, Adam moments, targets and losses stay float32). Its effect on learning and
-    speed: benchmarks/RESULTS.md."""
+    compute_dtype: str = "auto"
+    """Dtype of every network's matmuls and activations: float32, bfloat16 (parameters, Adam
+    moments, targets and losses stay float32), or auto: bfloat16 on a GPU, float32 elsewhere
+    (a run records the one it used). Its effect on learning and speed: benchmarks/RESULTS.md."""
     forward: SACConfig = SACConfig(learning_rate=1e-4)
     """Forward policy (sparse task reward)."""
     reset: SACConfig = SACConfig(learning_rate=3e-5)
@@ -366,6 +367,17 @@ RENAMED_ENVS = {
     "maze2d_2way": "maze2d_2way_long",
     "maze2d_4way": "maze2d_4way_long",
 }
+
+
+def concrete_dtype(name: str, backend: str) -> str:
+    """``compute_dtype`` with ``auto`` resolved for a JAX backend (``jax.default_backend()``)."""
+    if name != "auto":
+        return name
+    return "bfloat16" if backend == "gpu" else "float32"
+
+
+def with_concrete_dtype(cfg: Config, backend: str) -> Config:
+    return dataclasses.replace(cfg, compute_dtype=concrete_dtype(cfg.compute_dtype, backend))
 
 
 def read_meta(run_dir: Path) -> dict:

@@ -6,14 +6,21 @@ leave only a last line without one (torn). Readers take the whole lines and repo
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 from pathlib import Path
 
 
 def read_lines(path: Path) -> tuple[list[str], str]:
-    """The file's whole, non-empty lines, and its torn last line ('' if none)."""
-    text = path.read_text() if path.exists() else ""
+    """The file's whole, non-empty lines, and its torn last line ('' if none); a ``.gz`` file is
+    read through gzip (metrics committed with a result)."""
+    if not path.exists():
+        text = ""
+    elif path.suffix == ".gz":
+        text = gzip.decompress(path.read_bytes()).decode()
+    else:
+        text = path.read_text()
     lines = text.split("\n")
     torn = lines.pop()  # what follows the last newline: '' for a whole file
     return [line for line in lines if line.strip()], torn

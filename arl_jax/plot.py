@@ -14,6 +14,8 @@ Makes, in ``--out`` (default: ``plots/`` beside the first run):
   ``diagnostics.md``, the same means (with SR and MR) at a few steps, one table per label.
 - ``seeds.md``: the same steps seed by seed (SR, AS, MR, trials and trials won, the curriculum's
   diagnostics and the forward critic's): where a mean hides one seed's stall or cold start.
+- ``starts.png``: where the trials start, seed by seed: their distance from the goal, C there with
+  the band shaded, and C's calibration gap there, against env steps (runs of ours).
 - ``curriculum_<run>.png``: the discriminator's success probability over the maze at several points
   in training, with the allowed band [lambda1, lambda2] whitened (the paper's Fig. 4 and 5).
 """
@@ -70,16 +72,28 @@ class RunError(ValueError):
 
 
 def load_run(run_dir: Path) -> tuple[dict, list[dict]]:
+    """A run's config and metric rows; ``metrics.jsonl.gz`` stands for ``metrics.jsonl`` (a run
+    committed under ``results/``)."""
     config_path, metrics_path = run_dir / "config.json", run_dir / "metrics.jsonl"
+    if not metrics_path.is_file() and (run_dir / "metrics.jsonl.gz").is_file():
+        metrics_path = run_dir / "metrics.jsonl.gz"
     if not config_path.is_file() or not metrics_path.is_file():
         raise RunError(f"{run_dir} is not a run directory (needs config.json and metrics.jsonl)")
-    meta = read_meta(run_dir)
-    lines, torn = read_lines(metrics_path)
+    try:
+        meta = read_meta(run_dir)
+        lines, torn = read_lines(metrics_path)
+    except (ValueError, OSError, EOFError) as e:  # a damaged config.json or metrics file
+        raise RunError(f"{run_dir}: cannot read its config.json or metrics ({e})") from None
     if torn:
         print(f"warning: {metrics_path}: skipped a torn last line (cut off mid-write)", file=sys.stderr)
-    rows = [json.loads(line) for line in lines]
+    rows = []
+    for number, line in enumerate(lines, 1):
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            raise RunError(f"{metrics_path}: line {number} is not a JSON row (damaged file)") from None
     if not rows:
-        raise RunError(f"{run_dir}/metrics.jsonl has no rows yet")
+        raise RunError(f"{metrics_path} has no rows yet")
     return meta, rows
 
 
@@ -95,9 +109,11 @@ def methods_of(meta: dict) -> list[str]:
 
 def method_of(meta: dict, row: dict) -> str:
     """The row's method, with the run's directory name where several runs of one method are
-    compared (``run_name``, set by :func:`name_repeated_methods`)."""
+    compared (``run_name``, set by :func:`name_repeated_methods`), and its env where the runs
+    compared span several (``show_env``): runs are grouped by env and method, never pooled across envs."""
     method = row.get("method", meta["config"]["method"])
-    return f"{method} ({meta['run_name']})" if "run_name" in meta else method
+    method = f"{method} ({meta['run_name']})" if "run_name" in meta else method
+    return f"{meta['config']['env']}: {method}" if meta.get("show_env") else method
 
 
 def label_of(meta: dict, row: dict) -> str:
@@ -110,10 +126,13 @@ def label_of(meta: dict, row: dict) -> str:
 def name_repeated_methods(run_dirs: list[Path], runs: list[tuple[dict, list[dict]]]) -> None:
     """Runs of one env that share a method (an ablation of some setting) get their directory's name
     in their labels, so their curves and table rows stay apart instead of pooling their seeds."""
+    several_envs = len({meta["config"]["env"] for meta, _ in runs}) > 1
     keys = [{(meta["config"]["env"], m) for m in methods_of(meta)} for meta, _ in runs]
     for i, (run_dir, (meta, _)) in enumerate(zip(run_dirs, runs, strict=True)):
         if any(keys[i] & other for j, other in enumerate(keys) if j != i):
             meta["run_name"] = run_dir.name
+        if several_envs:
+            meta["show_env"] = True
 
 
 def series(
@@ -176,6 +195,62 @@ def _plot_panels(runs, panels: list[tuple[str, str, str]], columns: int) -> tupl
     fig.suptitle(f"{', '.join(envs)}: mean and std over {'/'.join(map(str, seeds))} seeds")
     fig.tight_layout()
     return fig, axes
+
+
+STARTS = [
+    ("curriculum/start_distance", "trial starts' distance from the goal"),
+    ("curriculum/trial_start_prob", "C at the trial starts, band shaded"),
+    ("curriculum/calibration_gap", "C at a trial's start minus its outcome"),
+]
+
+
+def plot_starts(runs, path: Path) -> bool:
+    """Where the curriculum puts its trials (the paper's Figs. 4-5 over time), seed by seed: per
+    label of a method that reads C's band, the trial starts' distance from the goal, C there with
+    the allowed band [lambda1, lambda2] shaded, and C's calibration gap at those starts, one thin
+    line per seed and their mean; whether any label had such data."""
+    per_label: dict = collections.defaultdict(lambda: collections.defaultdict(dict))
+    bands: dict = {}
+    for meta, rows in runs:
+        for row in rows:
+            if not np.isfinite(float(row.get("curriculum/lambda1") or np.nan)):
+                continue  # a method or range without the band
+            label = label_of(meta, row)
+            bands[label] = (row["curriculum/lambda1"], row["curriculum/lambda2"])
+            per_label[label][row["seed"]][row["step"]] = row
+    if not per_label:
+        return False
+    labels = sorted(per_label)
+    fig, grid = plt.subplots(
+        len(labels), len(STARTS), figsize=(5 * len(STARTS), 3.6 * len(labels)), squeeze=False
+    )
+    for axes, label in zip(grid, labels, strict=True):
+        for ax, (key, title) in zip(axes, STARTS, strict=True):
+            curves = {}
+            for seed, by_step in sorted(per_label[label].items()):
+                points = [(s, float(r[key])) for s, r in sorted(by_step.items()) if r.get(key) is not None]
+                points = [(s, v) for s, v in points if np.isfinite(v)]
+                if points:
+                    ax.plot(*zip(*points, strict=True), linewidth=0.8, alpha=0.55)
+                    curves[seed] = dict(points)
+            steps = sorted(set().union(*curves.values())) if curves else []
+            mean = [np.mean([c[s] for c in curves.values() if s in c]) for s in steps]
+            ax.plot(steps, mean, color="black", linewidth=2, label="mean over seeds")
+            if key == "curriculum/trial_start_prob":
+                ax.axhspan(*bands[label], color="grey", alpha=0.15, label="band")
+                ax.set_ylim(-0.02, 1.02)
+            if key == "curriculum/calibration_gap":
+                ax.axhline(0.0, color="grey", linewidth=0.8)
+            ax.set_title(f"{label}: {title}", fontsize=9)
+            ax.set_xlabel("env steps per seed")
+            ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(_thousands))
+            ax.grid(alpha=0.3)
+        axes[0].set_ylabel("distance (maze: path cells)")
+        axes[1].legend(loc="lower right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
 
 
 def spread_steps(steps, points: int) -> list[int]:
@@ -476,6 +551,7 @@ def main(argv: list[str] | None = None) -> int:
     (out / "seeds.md").write_text(seeds_table(runs))
     table = results_table(runs)
     write_table(table, out)
+    starts = plot_starts(runs, out / "starts.png")
     (out / "table2.md").write_text(table2(table))
     made = [
         out / "curves.png",
@@ -485,7 +561,7 @@ def main(argv: list[str] | None = None) -> int:
         out / "results.md",
         out / "results.csv",
         out / "table2.md",
-    ]
+    ] + ([out / "starts.png"] if starts else [])
     for run_dir, (meta, _) in zip(args.runs, runs, strict=True):
         ranges, methods = ranges_of(meta), methods_of(meta)
         for group in banded_groups(meta):

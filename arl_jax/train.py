@@ -124,11 +124,15 @@ def cpu_note(overrides: list[str], flags: dict) -> str:
     )
 
 
-def has_accelerator() -> bool:
-    """Whether JAX sees a GPU or TPU (it imports jax, so only after the arguments are read)."""
+def backend() -> str:
     import jax
 
-    return jax.default_backend() != "cpu"
+    return jax.default_backend()
+
+
+def has_accelerator() -> bool:
+    """Whether JAX sees a GPU or TPU (it imports jax, so only after the arguments are read)."""
+    return backend() != "cpu"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -166,6 +170,9 @@ def _main(argv: list[str] | None, as_process: bool) -> int:
                 print(cpu_note(overrides, flags), file=sys.stderr)
                 config_file = "cpu"
             cfg = config_lib.load(config_file, overrides, **flags)
+            # compute_dtype=auto is pinned here, so the run's config.json (and a resume on another
+            # machine) names the dtype it trained with.
+            cfg = config_lib.with_concrete_dtype(cfg, backend())
             methods = "+".join(cfg.sweep_method) or cfg.method
             out = args.out or Path("runs") / f"{cfg.env}-{methods}-{time.strftime('%Y%m%d-%H%M%S')}"
         from arl_jax.runner import train  # imports jax; after argument errors are reported

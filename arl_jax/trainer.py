@@ -19,7 +19,7 @@ from flax import struct
 import envs
 from arl_jax import buffer as buffer_lib
 from arl_jax import ensemble
-from arl_jax.config import Config, buffer_capacity, derived, with_buffer_capacity
+from arl_jax.config import Config, buffer_capacity, concrete_dtype, derived, with_buffer_capacity
 from arl_jax.curriculum import FORWARD, RESET, Curriculum, Group, Limits, Methods, Signals, program_groups
 from arl_jax.discriminator import Discriminator, DiscriminatorState
 from arl_jax.rnd import RND, RNDState
@@ -158,7 +158,7 @@ class Trainer:
         self.methods = Methods.of(self.groups)
         self.derived = derived(cfg, self.env.max_episode_steps)
         obs_size, act_size = self.env.observation_size, self.env.action_size
-        dtype = jnp.dtype(cfg.compute_dtype)
+        dtype = jnp.dtype(concrete_dtype(cfg.compute_dtype, jax.default_backend()))
         # Algorithm 1's trials never end in a terminal, so the forward critic is standard SAC's;
         # the first-success trial's terminal at the goal would make avoiding it pay alpha * H per step.
         self.fixed_length_trials = cfg.curriculum.trial_end == "horizon"

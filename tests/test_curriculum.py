@@ -106,3 +106,22 @@ def test_lnt_aborts_on_low_reset_value_and_resets_manually_only_when_it_cannot_r
     cfg = config_lib.load(None, ["lnt.attempts=3", "reset.discount=0.5", "lnt.safety=0.3"])
     assert rule.reset_phase_limit(cfg, T) == 3 * T and RULES["ours"].reset_phase_limit(cfg, T) == T
     assert rule.abort_threshold(cfg, 2) == pytest.approx(-0.7 * 1.5)  # -(1 - safety)(1 + 0.5)
+
+
+@pytest.mark.parametrize("forward_action, hands_over", [(False, False), (True, True)], ids=["pi_r", "pi_f"])
+def test_the_band_is_checked_at_the_action_its_key_names(forward_action, hands_over):
+    """pi_f and pi_r point opposite ways and C tells them apart: C(s, a_f) = 0.5 lies in the band,
+    C(s, a_r) = 0.007 below it, so only the forward action's score hands over."""
+    import jax
+
+    from arl_jax.trainer import Actions, Trainer
+
+    option = f"curriculum.score_with_forward_action={str(forward_action).lower()}"
+    trainer = Trainer(config_lib.load("tiny", [option]))
+    trainer.disc.prob = lambda state, obs, action: jax.nn.sigmoid(5.0 * action[..., 0])
+    state = trainer.init(jax.random.PRNGKey(0))
+    actions = Actions(forward=jnp.zeros(2), reset=-jnp.ones(2), warm=jnp.bool_(False))
+    phase = trainer.decide_phase(state, actions)
+    assert bool(phase.trial_begins) is hands_over
+    expected = 0.5 if forward_action else float(jax.nn.sigmoid(-5.0))
+    assert float(phase.disc_prob) == pytest.approx(expected, rel=1e-6)

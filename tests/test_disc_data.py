@@ -125,8 +125,15 @@ def test_bad_disc_options_are_refused_in_one_line(key, value):
         config_lib.load("tiny", [f"{key}={value}"])
 
 
-def test_without_the_new_keys_c_trains_on_the_forward_batch():
-    trainer = Trainer(config_lib.load("tiny"))
+def test_the_default_window_binds_inside_a_paper_run_and_zero_is_the_papers_data():
+    cfg = config_lib.Config()
+    # 50,000 labelled transitions: the newest 100 trials of T_forward = 500, far fewer than a run
+    # of 1M steps labels.
+    assert cfg.disc.window == 50_000 < cfg.steps // 2
+
+
+def test_with_the_papers_data_c_trains_on_the_forward_batch():
+    trainer = Trainer(config_lib.load("tiny", ["disc.window=0"]))
     assert (trainer.cfg.disc.window, trainer.cfg.disc.balance) == (0, "transition")
     obs = jnp.arange(8.0).reshape(4, 2)
     batch = Transition(obs, jnp.ones((4, 2)), jnp.zeros(4), obs, jnp.zeros(4))

@@ -168,11 +168,20 @@ def test_stacked_roles_learners_and_an_unrolled_loop_equal_the_plain_step():
     chex.assert_trees_all_close(a, c, rtol=1e-4, atol=1e-5)
 
 
-@pytest.mark.slow  # an opt-in; about 60 s on two cores
-def test_bfloat16_compute_is_an_opt_in_that_keeps_float32_state():
-    with pytest.raises(config_lib.ConfigError, match="compute_dtype must be one of float32, bfloat16"):
+def test_auto_compute_dtype_is_bfloat16_on_a_gpu_only_and_a_run_records_the_one_it_used():
+    assert config_lib.concrete_dtype("auto", "gpu") == "bfloat16"
+    assert config_lib.concrete_dtype("auto", "cpu") == "float32"
+    assert config_lib.concrete_dtype("auto", "tpu") == "float32"
+    assert config_lib.concrete_dtype("float32", "gpu") == "float32"
+    pinned = config_lib.with_concrete_dtype(config_lib.load("tiny"), "gpu")
+    assert config_lib.to_dict(pinned)["compute_dtype"] == "bfloat16"
+
+
+@pytest.mark.slow  # about 60 s on two cores
+def test_bfloat16_compute_keeps_float32_state_that_keeps_float32_state():
+    with pytest.raises(config_lib.ConfigError, match="compute_dtype must be one of auto, float32, bfloat16"):
         config_lib.load("tiny", ["compute_dtype=float16"])
-    full = Trainer(config_lib.load("tiny", ["warmup_steps=20"]))
+    full = Trainer(config_lib.load("tiny", ["warmup_steps=20", "compute_dtype=float32"]))
     half = Trainer(config_lib.load("tiny", ["warmup_steps=20", "compute_dtype=bfloat16"]))
     init = full.init_all()
     a, _ = jax.jit(jax.vmap(full.chunk))(init)

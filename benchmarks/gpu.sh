@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# The one GPU launcher. Sets the machine up once (the carried .wheels installed into /tmp/site, CUDA
+# MPS started or, if running, kept), then runs its jobs, each an argument:
+#   time:ARGS    benchmarks/throughput.py ARGS, in the foreground, rows appended to throughput.txt
+#   NAME=ARGS    python -m arl_jax.train --out /tmp/arl_runs/NAME ARGS, detached (setsid) so that it
+#                trains on between commands while the machine is held; a later command naming the
+#                same job finds it running and only watches it, or resumes it (--resume) if it
+#                stopped with a checkpoint and has not finished
+# and, until BUDGET_S seconds after the command began or every job has ended, copies every job's
+# log, config and metrics into $OUT/runs.tgz every 30 s (one file: a command returns at most 8),
+# so what the runs learned comes back even if the machine goes. Carry .wheels.
+#   bash benchmarks/gpu.sh BUDGET_S [--stop] JOB...
+# --stop: at the end, stop the jobs (SIGINT: each saves a checkpoint and evaluates the step it
+# stopped at), for the last command of a hold. BUDGET_S must leave the command's limit (at most
+# 600 s) about 40 s, and 60 s more with --stop.
+set -uo pipefail
+budget=${1:?seconds this command may take}; shift
+stop=0; [ "${1:-}" != --stop ] || { stop=1; shift; }
+export PYTHONPATH=/tmp/site:$PWD JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
+export XLA_PYTHON_CLIENT_PREALLOCATE=false
+runs=/tmp/arl_runs; mkdir -p "$runs"
+if ! python3 -c "import mujoco, mujoco.mjx, brax" 2>/dev/null; then
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .wheels/*.whl
+fi
+{ nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv,noheader 2>/dev/null || echo "no GPU"; } \
+  | tee -a "$runs/card.txt"
+source "$(dirname "$0")/start_mps.sh"
+
+alive() { [ -f "$runs/$1.pid" ] && kill -0 "$(cat "$runs/$1.pid")" 2>/dev/null; }
+names=()
+for job in "$@"; do
+  case $job in
+    time:*)
+      echo "== $(date -u +%FT%TZ) throughput.py ${job#time:}" >> "$runs/throughput.txt"
+      # shellcheck disable=SC2086
+      python3 benchmarks/throughput.py ${job#time:} >> "$runs/throughput.txt" 2>&1
+      grep -v '^{' "$runs/throughput.txt" | tail -n 8 ;;
+    *=*)
+      name=${job%%=*}; dir=$runs/$name; names+=("$name")
+      if alive "$name"; then echo "$name: running"; continue; fi
+      if [ -f "$dir/rc" ] && [ "$(cat "$dir/rc")" = 0 ]; then echo "$name: finished"; continue; fi
+      if compgen -G "$dir/checkpoints/[0-9]*" > /dev/null; then
+        args="--resume $dir"
+      else
+        args="--out $dir ${job#*=}"
+      fi
+      echo "== $(date -u +%FT%TZ) python -m arl_jax.train $args" >> "$runs/$name.log"
+      # shellcheck disable=SC2016
+      setsid bash -c 'echo $$ > "$1.pid"; python3 -m arl_jax.train $2 --no-progress >> "$1.log" 2>&1;
+        rc=$?; mkdir -p "$1"; echo $rc > "$1/rc"; echo "== exit $rc" >> "$1.log"' _ "$dir" "$args" &
+      sleep 1; echo "$name: started" ;;
+    *) echo "gpu.sh: a job is time:ARGS or NAME=ARGS, got '$job'" >&2; exit 2 ;;
+  esac
+done
+
+copy_out() {
+  local files=(card.txt) n
+  [ -f "$runs/throughput.txt" ] && files+=(throughput.txt)
+  for n in "${names[@]}"; do
+    [ -f "$runs/$n.log" ] && files+=("$n.log")
+    for f in config.json metrics.jsonl curriculum_grid; do [ -e "$runs/$n/$f" ] && files+=("$n/$f"); done
+  done
+  tar czf "$OUT/runs.tgz.part" -C "$runs" "${files[@]}" 2>/dev/null && mv "$OUT/runs.tgz.part" "$OUT/runs.tgz"
+}
+any_alive() { local n; for n in "${names[@]}"; do alive "$n" && return 0; done; return 1; }
+margin=$((stop ? 60 : 10))
+while [ ${#names[@]} -gt 0 ] && any_alive && [ $SECONDS -lt $((budget - margin)) ]; do
+  copy_out; sleep 30
+done
+if [ $stop = 1 ]; then
+  for n in "${names[@]}"; do alive "$n" && kill -INT -- "-$(cat "$runs/$n.pid")"; done
+  while any_alive && [ $SECONDS -lt $((budget - 5)) ]; do sleep 2; done
+fi
+copy_out
+for n in "${names[@]}"; do echo "-- $n"; grep -v '^ *$' "$runs/$n.log" | tail -n 2; done
+nvidia-smi --query-gpu=name,memory.used --format=csv,noheader 2>/dev/null
