@@ -199,12 +199,6 @@ class Config:
     """Each step, one SAC update of the role that acted (selected per seed) instead of updating both
     roles and discarding one: the same result for half the SAC work. Needs equal network sizes and
     Adam betas for both roles (otherwise both are updated)."""
-    stack_learners: bool = True
-    """With ``stack_roles``, the acting role's twin critic and its target critics, the
-    discriminator and RND's predictor and fixed target run as one stacked MLP pass for their
-    gradients and TD target (``ensemble.update_together``): the same losses and gradients in fewer,
-    larger matmuls (on an H100 at 10 seeds, maze2d_1way, deviceless count: 169 kernels a step
-    against 193). Needs equal hidden sizes for the three learners (otherwise each updates alone)."""
     compute_dtype: str = "auto"
     """Dtype of every network's matmuls and activations: float32, bfloat16 (parameters, Adam
     moments, targets and losses stay float32), or auto: bfloat16 on a GPU, float32 elsewhere
@@ -353,9 +347,15 @@ def load(
     return cfg
 
 
+# Keys an older run's config.json may hold that no longer exist: speed options that never changed
+# what was learned (stack_learners: the learners' stacked pass, slower on the card than the plain
+# updates and removed; benchmarks/RESULTS.md).
+RETIRED_KEYS = ("stack_learners",)
+
+
 def from_dict(data: dict[str, Any]) -> Config:
-    """Rebuild a Config saved by :func:`to_dict`."""
-    cfg = _apply(Config(), data)
+    """Rebuild a Config saved by :func:`to_dict` (an older run's retired keys dropped)."""
+    cfg = _apply(Config(), {k: v for k, v in data.items() if k not in RETIRED_KEYS})
     validate(cfg)
     return cfg
 
@@ -386,7 +386,11 @@ def read_meta(run_dir: Path) -> dict:
     path = Path(run_dir) / "config.json"
     if not path.is_file():
         raise ConfigError(f"{run_dir} is not a run directory (no config.json)")
-    meta = json.loads(path.read_text())
+    try:
+        meta = json.loads(path.read_text())
+        meta["config"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise ConfigError(f"{path} is damaged ({e}); restore it, or train in a new --out") from None
     env = meta["config"].get("env", Config.env)
     if env in RENAMED_ENVS and "layout" not in meta.get("env", {}):
         meta["config"] = {**meta["config"], "env": RENAMED_ENVS[env]}

@@ -20,6 +20,7 @@ from arl_jax import checkpoint as checkpoint_lib
 from arl_jax import config as config_lib
 from arl_jax import labels
 from arl_jax.paths import unwritable_file
+from arl_jax.run_dir import RunDirectory
 from arl_jax.trainer import Trainer, trainer_for
 
 
@@ -28,9 +29,15 @@ def _load(target: Path, seed_index: int | None, buffers: bool = False):
     the replay buffers too where ``buffers`` (CheckpointError if the checkpoint was saved without them)."""
     run_dir, step = target, None
     if (target / "_CHECKPOINT_METADATA").exists() or target.parent.name == "checkpoints":
+        if not target.name.isdigit():
+            raise checkpoint_lib.CheckpointError(
+                f"{target} is not a checkpoint of a step (a folder set aside, or a partial save); "
+                f"name {target.parent} or a step folder in it"
+            )
         run_dir, step = target.parent.parent, int(target.name)
     if not (run_dir / "config.json").is_file():
         raise checkpoint_lib.CheckpointError(f"{target} is neither a run directory nor a checkpoint folder")
+    RunDirectory(run_dir).note_if_running()
     _, cfg = config_lib.saved_run(run_dir)
     mngr = checkpoint_lib.manager(run_dir, keep=cfg.checkpoint.keep, read_only=True)
     if mngr.latest_step() is None or (step is not None and step not in mngr.all_steps()):
@@ -115,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     try:
         trainer, state, step = _load(args.target, args.seed_index, buffers=args.labels)
-    except checkpoint_lib.CheckpointError as e:
+    except (checkpoint_lib.CheckpointError, config_lib.ConfigError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     for path in (args.heatmap, args.video):

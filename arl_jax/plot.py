@@ -40,6 +40,7 @@ import numpy as np  # noqa: E402
 from arl_jax.config import read_meta  # noqa: E402
 from arl_jax.metrics_file import read_lines  # noqa: E402
 from arl_jax.paths import unwritable_folder  # noqa: E402
+from arl_jax.run_dir import RunDirectory  # noqa: E402
 
 CURVES = [
     ("eval/success_rate", "success rate (SR)", "fraction of {episodes} uniform starts per seed"),
@@ -79,6 +80,7 @@ def load_run(run_dir: Path) -> tuple[dict, list[dict]]:
         metrics_path = run_dir / "metrics.jsonl.gz"
     if not config_path.is_file() or not metrics_path.is_file():
         raise RunError(f"{run_dir} is not a run directory (needs config.json and metrics.jsonl)")
+    RunDirectory(run_dir).note_if_running()
     try:
         meta = read_meta(run_dir)
         lines, torn = read_lines(metrics_path)

@@ -3,7 +3,10 @@ rows kept on resume."""
 
 from __future__ import annotations
 
+import datetime
+import fcntl
 import json
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -18,10 +21,66 @@ from arl_jax.paths import unwritable_folder
 class RunDirectory:
     """The folder a run writes (see the README's table of its files)."""
 
+    LOCK = "run.lock"
+
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.metrics = self.path / "metrics.jsonl"
         self.grid = self.path / "curriculum_grid"
+        self._lock_file = None
+
+    def lock(self) -> None:
+        """Own the folder for as long as this process lives: an OS lock (flock) on ``run.lock``,
+        which dies with the process, so a killed run leaves no stale lock. ConfigError naming the
+        process that holds it if another one does; nothing in the folder is touched then."""
+        f = open(self.path / self.LOCK, "a+")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            holder = f.read().strip() or "another process"
+            f.close()
+            raise ConfigError(self._in_use(holder)) from None
+        started = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
+        f.seek(0)
+        f.truncate()
+        f.write(f"process {os.getpid()} (started {started})\n")
+        f.flush()
+        self._lock_file = f  # held open: closing it would release the lock
+
+    def _in_use(self, holder: str) -> str:
+        return (
+            f"{self.path} is in use by {holder}: a run directory belongs to one run at a time; "
+            "wait for that run to end (or stop it) and then --resume it, or choose another --out"
+        )
+
+    def refuse_if_running(self) -> None:
+        """ConfigError naming the process if a run holds the folder now."""
+        if holder := self.running_holder():
+            raise ConfigError(self._in_use(holder))
+
+    def note_if_running(self) -> None:
+        """For readers (evaluate, plot): one line on stderr if a run is still writing the folder."""
+        if holder := self.running_holder():
+            print(f"note: {self.path} is still being written by {holder}; read as it is now", file=sys.stderr)
+
+    def unlock(self) -> None:
+        if self._lock_file is not None:
+            self._lock_file.close()
+            self._lock_file = None
+
+    def running_holder(self) -> str | None:
+        """Who holds the folder's lock now (``process PID (started TIME)``), None if no process does."""
+        path = self.path / self.LOCK
+        if not path.is_file():
+            return None
+        with open(path) as f:
+            try:
+                fcntl.flock(f, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except OSError:
+                return f.read().strip() or "another process"
+            fcntl.flock(f, fcntl.LOCK_UN)
+        return None
 
     def check_writable(self) -> None:
         """ConfigError naming the cause if the folder cannot be made or written; creates nothing."""

@@ -191,6 +191,8 @@ def train(
     stop = StopRequest(hard_quit)
     with stop:
         before = run_dir.create()
+        if jax.process_index() == 0:  # the process that owns the folder (multi-host: its logs)
+            run_dir.lock()
 
         def discard_unsaved() -> bool:
             if resume or run_dir.has_checkpoint():
@@ -206,6 +208,8 @@ def train(
             if discard_unsaved() and isinstance(e, Stopped):
                 print(f"nothing was saved; removed what the run made in {run_dir.path}", file=sys.stderr)
             raise
+        finally:
+            run_dir.unlock()
     return run_dir.path
 
 
@@ -262,7 +266,6 @@ class Run:
         self.labels = group_labels(trainer.groups)
         self.probe, grid = trainer.env.probe_states()
         self.meta = self._meta(device, n_devices)
-        run_dir.write_meta(self.meta, grid)
 
         self.eval_base = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), EVAL_KEY_TAG)
         self.seed_index = jnp.asarray(trainer.seed_indices())
@@ -274,6 +277,9 @@ class Run:
         self.stop = stop
         if resume:
             self._restore()
+        # Only once the run is accepted (a resume restored its checkpoint): a refused command
+        # leaves the folder's config.json as it was.
+        run_dir.write_meta(self.meta, grid)
         self.log.board = TensorBoard(run_dir.path, self.labels)
         self.start = self.last_time = self.last_save_time = time.time()
 

@@ -96,8 +96,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict):
     """The saved run's config with the new overrides; refused if they change the state's shapes."""
+    from arl_jax.run_dir import RunDirectory
+
+    RunDirectory(run_dir).refuse_if_running()
     saved, pinned = config_lib.saved_run(run_dir)
     cfg = config_lib.load(config_file, overrides, base=saved, **flags)
+    done = max((int(p.name) for p in (run_dir / "checkpoints").glob("[0-9]*") if p.name.isdigit()), default=0)
+    if cfg.steps <= done:
+        raise config_lib.ConfigError(
+            f"{run_dir} has done {done:,} steps; --steps {cfg.steps:,} would train none: give more"
+        )
     cfg = config_lib.load(None, [f"buffer.capacity={pinned.buffer.capacity}"], base=cfg)
     differences = config_lib.shape_differences(saved, cfg)
     if differences:

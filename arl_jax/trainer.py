@@ -18,7 +18,6 @@ from flax import struct
 
 import envs
 from arl_jax import buffer as buffer_lib
-from arl_jax import ensemble
 from arl_jax.config import Config, buffer_capacity, concrete_dtype, derived, with_buffer_capacity
 from arl_jax.curriculum import FORWARD, RESET, Curriculum, Group, Limits, Methods, Signals, program_groups
 from arl_jax.discriminator import Discriminator, DiscriminatorState
@@ -180,11 +179,6 @@ class Trainer:
             cfg.forward.adam_b1,
             cfg.forward.adam_b2,
         ) == (cfg.reset.hidden_sizes, cfg.reset.adam_b1, cfg.reset.adam_b2)
-        self.stack_learners = (
-            cfg.stack_learners
-            and self.stack_roles
-            and ensemble.can_stack(self.forward_sac, self.disc, self.rnd)
-        )
 
     @property
     def n_seeds(self) -> int:
@@ -457,30 +451,13 @@ class Trainer:
         forward_batch, labels = buffer_lib.sample(forward_buffer, keys.forward_batch, cfg.batch_size)
         reset_batch, _ = buffer_lib.sample(reset_buffer, keys.reset_batch, cfg.batch_size)
         disc_batch = self._disc_batch(keys, phase, trial, written, forward_batch, labels)
-        if self.stack_learners:
-            role, batch, key, hyper = self._acting_role(state, keys, forward_now, forward_batch, reset_batch)
-            (new_forward, forward_metrics), (new_disc, disc_metrics), (new_rnd, rnd_metrics) = (
-                ensemble.update_together(
-                    self.forward_sac,
-                    self.disc,
-                    self.rnd,
-                    role,
-                    batch,
-                    key,
-                    hyper,
-                    state.disc,
-                    disc_batch,
-                    written.rnd,
-                    reset_batch.next_obs,
-                )
-            )
-            new_reset, reset_metrics = new_forward, forward_metrics
-        else:
-            new_disc, disc_metrics = self.disc.update(state.disc, *disc_batch)
-            (new_forward, forward_metrics), (new_reset, reset_metrics) = self._update_policies(
-                state, keys, forward_now, forward_batch, reset_batch
-            )
-            new_rnd, rnd_metrics = self.rnd.update(written.rnd, reset_batch.next_obs)
+        new_disc, disc_metrics = self.disc.update(state.disc, *disc_batch)
+        (new_forward, forward_metrics), (new_reset, reset_metrics) = self._update_policies(
+            state, keys, forward_now, forward_batch, reset_batch
+        )
+        new_rnd, rnd_metrics = self.rnd.update(written.rnd, reset_batch.next_obs)
+        # Each seed is in its own phase, and one compiled step serves them all: every update is
+        # computed, and select_tree keeps only those of the role that acted (the rest are discarded).
         learned = state.replace(
             forward=select_tree(update_forward, new_forward, state.forward),
             reset=select_tree(update_reset, new_reset, state.reset),

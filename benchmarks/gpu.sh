@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The one GPU launcher. Sets the machine up once (the carried .wheels installed into /tmp/site, CUDA
 # MPS started or, if running, kept), then runs its jobs, each an argument:
-#   time:ARGS    benchmarks/throughput.py ARGS, in the foreground, rows appended to throughput.txt
+#   time:ARGS    benchmarks/throughput.py ARGS, in the foreground, rows appended to throughput.txt;
+#                time@DIR:ARGS runs DIR's copy of it over DIR's code (a checkout of an earlier commit,
+#                carried: git archive COMMIT arl_jax envs benchmarks configs pyproject.toml | tar x -C DIR)
 #   NAME=ARGS    python -m arl_jax.train --out /tmp/arl_runs/NAME ARGS, detached (setsid) so that it
 #                trains on between commands while the machine is held; a later command naming the
 #                same job finds it running and only watches it, or resumes it (--resume) if it
@@ -30,11 +32,15 @@ alive() { [ -f "$runs/$1.pid" ] && kill -0 "$(cat "$runs/$1.pid")" 2>/dev/null; 
 names=()
 for job in "$@"; do
   case $job in
-    time:*)
-      echo "== $(date -u +%FT%TZ) throughput.py ${job#time:}" >> "$runs/throughput.txt"
+    time:*|time@*)
+      spec=${job#time}; tree=.  # spec: ":ARGS" or "@DIR:ARGS"
+      if [ "${spec:0:1}" = @ ]; then tree=${spec%%:*}; tree=${tree#@}; fi
+      tree=$(cd "$tree" && pwd); args=${spec#*:}
+      label=$(cat "$tree/.commit" 2>/dev/null || echo "this tree")
+      echo "== $(date -u +%FT%TZ) $label: throughput.py $args" >> "$runs/throughput.txt"
       # shellcheck disable=SC2086
-      python3 benchmarks/throughput.py ${job#time:} >> "$runs/throughput.txt" 2>&1
-      grep -v '^{' "$runs/throughput.txt" | tail -n 8 ;;
+      (cd "$tree" && PYTHONPATH=/tmp/site:$tree python3 benchmarks/throughput.py $args) >> "$runs/throughput.txt" 2>&1
+      grep -v '^{' "$runs/throughput.txt" | grep -v -i warp | tail -n 6 ;;
     *=*)
       name=${job%%=*}; dir=$runs/$name; names+=("$name")
       if alive "$name"; then echo "$name: running"; continue; fi

@@ -136,30 +136,25 @@ def test_buffers_that_cannot_fit_fail_with_a_clear_message():
         check_memory(trainer, jax.devices()[0])
 
 
-def test_stacked_roles_learners_and_an_unrolled_loop_equal_the_plain_step():
+def test_stacked_roles_and_an_unrolled_loop_equal_the_plain_step():
     # A band the untrained C (about 0.5) misses: the reset role acts too within these 100 steps.
     band = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9"]
     stacked = Trainer(config_lib.load("tiny", band))
-    roles_only = Trainer(config_lib.load("tiny", [*band, "stack_learners=false"]))
     both = Trainer(config_lib.load("tiny", [*band, "stack_roles=false"]))
-    assert stacked.stack_learners and roles_only.stack_roles and not roles_only.stack_learners
-    assert not both.stack_roles and not both.stack_learners
+    assert stacked.stack_roles and not both.stack_roles
     init = stacked.init_all()
     a, metrics_a = jax.jit(jax.vmap(stacked.chunk))(init)
-    r, metrics_r = jax.jit(jax.vmap(roles_only.chunk))(init)
-    b, _ = jax.jit(jax.vmap(both.chunk))(init)
+    b, metrics_b = jax.jit(jax.vmap(both.chunk))(init)
     assert int(a.counters.env_steps[0]) == 100 and float(jnp.mean(a.counters.reset_steps)) > 0
-    # All four learners took steps, so their parameters say whether the stacked pass is theirs.
+    # All four learners took steps, so their parameters say whether each update is the plain one.
     assert float(jnp.mean(a.counters.trials)) > 0
-    chex.assert_trees_all_equal(a.counters, r.counters, b.counters)
-    chex.assert_trees_all_close(a, r, rtol=1e-4, atol=1e-5)
-    chex.assert_trees_all_close(metrics_a, metrics_r, rtol=1e-4, atol=1e-5)
+    chex.assert_trees_all_equal(a.counters, b.counters)
     chex.assert_trees_all_close(a, b, rtol=1e-4, atol=1e-5)
+    chex.assert_trees_all_close(metrics_a, metrics_b, rtol=1e-4, atol=1e-5)
     moved = jax.tree.map(lambda x, y: float(jnp.max(jnp.abs(x - y))), a.disc.params, init.disc.params)
     assert max(jax.tree.leaves(moved)) > 1e-4
-    # Different sizes per role: both are updated; different sizes per learner: each alone.
+    # Different sizes per role: both are updated.
     assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).stack_roles
-    assert not Trainer(config_lib.load("tiny", ["disc.hidden_sizes=8,8"])).stack_learners
 
     # scan_unroll is a speed option: the same steps, so the same trials and states (XLA may fuse
     # across the unrolled steps, which moves the last float bits).
@@ -194,3 +189,8 @@ def test_bfloat16_compute_keeps_float32_state_that_keeps_float32_state():
     # And the option really changes the arithmetic.
     diff = jax.tree.map(lambda x, y: jnp.max(jnp.abs(x - y)), a.forward.actor_params, b.forward.actor_params)
     assert max(float(d) for d in jax.tree.leaves(diff)) > 1e-6
+
+
+def test_an_older_runs_config_with_retired_keys_still_loads():
+    saved = {**config_lib.to_dict(config_lib.Config()), "stack_learners": True}
+    assert config_lib.from_dict(saved) == config_lib.Config()

@@ -1,0 +1,67 @@
+"""A run directory belongs to one process while it runs (issue 46): a second start or a resume is
+refused in one line, readers keep working, and a killed run's lock dies with it. The waits follow
+the run's progress (files it writes), with a generous bound only against a hang."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from arl_jax import plot, train
+from arl_jax.run_dir import RunDirectory
+
+TINY = ["--config", "tiny", "--no-progress"]
+HANG = 900  # seconds: a bound against a hung process, not a timing
+
+
+def _start(run, *extra):
+    argv = [sys.executable, "-m", "arl_jax.train", *TINY, "--out", str(run), *extra]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for(proc, condition):
+    deadline = time.time() + HANG
+    while not condition():
+        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        assert time.time() < deadline, "no progress"
+        time.sleep(0.05)
+
+
+def test_a_second_run_or_resume_is_refused_while_the_first_runs_and_plot_reads_it(tmp_path, capsys):
+    run = tmp_path / "same"
+    first = _start(run, "--steps", "600")
+    _wait_for(first, lambda: RunDirectory(run).running_holder() is not None)
+    assert train.main([*TINY, "--out", str(run)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"in use by process {first.pid} (started " in err, err
+    _wait_for(first, lambda: (run / "metrics.jsonl").is_file() and (run / "config.json").is_file())
+    before = (run / "config.json").read_text()
+    assert train.main(["--resume", str(run), "--steps", "2400", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"in use by process {first.pid}" in err and len(err.splitlines()) == 1, err
+    assert (run / "config.json").read_text() == before
+    assert plot.main([str(run), "--out", str(tmp_path / "plots")]) == 0
+    assert "still being written" in capsys.readouterr().err
+    _, err = first.communicate(timeout=HANG)
+    assert first.returncode == 0, err[-2000:]
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    pairs = [(r["step"], r["seed"]) for r in rows]
+    assert len(pairs) == len(set(pairs)) == 4 * 2, pairs  # steps 0, 200, 400, 600; 2 seeds; once each
+    assert RunDirectory(run).running_holder() is None  # the lock went with its process
+    # A resume refused for its steps leaves the run as it was (it could be resumed later).
+    before = (run / "config.json").read_text()
+    assert train.main(["--resume", str(run), "--steps", "200", "--no-progress"]) == 2
+    assert "has done 600 steps; --steps 200 would train none" in capsys.readouterr().err
+    assert (run / "config.json").read_text() == before
+
+
+def test_a_run_killed_with_sigkill_can_be_resumed_at_once(tmp_path, capsys):
+    run = tmp_path / "killed"
+    proc = _start(run, "--steps", "400")
+    _wait_for(proc, lambda: RunDirectory(run).has_checkpoint())
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=HANG)
+    assert train.main(["--resume", str(run), "--steps", "400", "--no-progress"]) == 0
+    assert "resuming from the checkpoint at step" in capsys.readouterr().err
