@@ -12,6 +12,7 @@ checkpoint is never listed as a step.
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import os
 import shutil
@@ -34,6 +35,12 @@ FAILED_READ_SETTLE_S = 0.5
 
 class CheckpointError(ValueError):
     """A missing, corrupt or incompatible checkpoint."""
+
+
+class DiskFull(CheckpointError):
+    """No room for a checkpoint on the run's disk; what was saved before is intact."""
+
+    exit_code = 3  # train.DISK_FULL
 
 
 class CorruptCheckpoint(CheckpointError):
@@ -155,20 +162,54 @@ def save(mngr: ocp.CheckpointManager, step: int, state, meta: dict, include_buff
         )
     args = {k: ocp.args.StandardSave(v) for k, v in items.items()}
     args["meta"] = ocp.args.JsonSave({**meta, "step": step, "buffers": include_buffers})
+    folder = Path(mngr.directory)
+    kept = _what_is_kept(mngr, step)
+    free = shutil.disk_usage(folder).free
+    if need > free:
+        raise DiskFull(
+            f"{folder}: no room for the checkpoint at step {step}: it needs about {need / 2**30:.2f} GiB and "
+            f"{free / 2**30:.2f} GiB are free; {kept}"
+        )
     try:
         mngr.save(step, args=ocp.args.Composite(**args), force=True)
         mngr.wait_until_finished()
     except Exception as e:  # a full disk, a vanished folder: Orbax wraps the OSError in its own types
-        for partial in Path(mngr.directory).glob(f"{step}.orbax-checkpoint-tmp-*"):
+        # Orbax writes into STEP.orbax-checkpoint-tmp (older versions: ...-tmp-<time>) and renames it
+        # when done: a partial one must not stay, filling the disk and waiting for --resume.
+        for partial in folder.glob(f"{step}.orbax-checkpoint-tmp*"):
             shutil.rmtree(partial, ignore_errors=True)
         cause = _root_cause(e)
         reason = (
             cause.strerror if isinstance(cause, OSError) and cause.strerror else str(cause).split("\n")[0]
         )
+        if _is_disk_full(cause):
+            raise DiskFull(
+                f"{folder}: the disk filled up while the checkpoint at step {step} was written (about "
+                f"{need / 2**30:.2f} GiB; {shutil.disk_usage(folder).free / 2**30:.2f} GiB free now); the "
+                f"partial checkpoint was removed; {kept}"
+            ) from None
         raise CheckpointError(
-            f"checkpoint step {step} could not be written to {mngr.directory}: {reason} "
-            "(earlier checkpoints are intact)"
+            f"checkpoint step {step} could not be written to {folder}: {reason}; {kept}"
         ) from None
+
+
+def _what_is_kept(mngr: ocp.CheckpointManager, step: int) -> str:
+    """What a failed save at ``step`` leaves behind, and how to go on, in words."""
+    folder = Path(mngr.directory)
+    earlier = [s for s in mngr.all_steps() if s < step]
+    if not earlier:
+        return "no earlier checkpoint exists (the metrics so far are kept); free space and train again"
+    return (
+        f"kept: the checkpoint at step {max(earlier):,} and the metrics so far; free space, then "
+        f"continue with --resume {folder.parent}"
+    )
+
+
+def _is_disk_full(error: BaseException) -> bool:
+    if isinstance(error, OSError) and error.errno == errno.ENOSPC:
+        return True
+    text = str(error)
+    return "RESOURCE_EXHAUSTED" in text or "No space left" in text or "Failed writing" in text
 
 
 def _root_cause(error: BaseException) -> BaseException:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 import types
 import typing
@@ -417,13 +418,17 @@ def to_json(cfg: Config) -> str:
     return json.dumps(to_dict(cfg), indent=2)
 
 
+def need(ok: bool, message: str) -> None:
+    """ConfigError(``message``) unless ``ok``."""
+    if not ok:
+        raise ConfigError(message)
+
+
 def validate(cfg: Config) -> None:
     """Reject impossible values with a message naming the key."""
-
-    def need(ok: bool, message: str):
-        if not ok:
-            raise ConfigError(message)
-
+    for key, value in _numbers(cfg):
+        need(math.isfinite(value), f"{key} must be a finite number, got {value}")
+    need(-(2**63) <= cfg.seed < 2**63, f"seed must fit in 64 bits, got {cfg.seed}")
     need(cfg.seeds >= 1, f"seeds must be >= 1, got {cfg.seeds}")
     need(cfg.first_seed >= 0, f"first_seed must be >= 0, got {cfg.first_seed}")
     need(cfg.devices is None or cfg.devices >= 1, f"devices must be >= 1 or unset, got {cfg.devices}")
@@ -457,8 +462,7 @@ def validate(cfg: Config) -> None:
         cfg.disc.balance in DISC_BALANCES,
         f"disc.balance must be one of {', '.join(DISC_BALANCES)}, got {cfg.disc.balance!r}",
     )
-    need(not cfg.reset.clip_target, "reset.clip_target must be false: the reset reward has no upper bound")
-    need(cfg.rnd.std_window >= 1, f"rnd.std_window must be >= 1, got {cfg.rnd.std_window}")
+    validate_learners(cfg)
     c = cfg.curriculum
     need(
         c.trial_end in TRIAL_ENDS,
@@ -472,15 +476,42 @@ def validate(cfg: Config) -> None:
         value = getattr(c, name)
         need(value is None or value >= 1, f"curriculum.{name} must be >= 1 or unset, got {value}")
     need(cfg.buffer.capacity >= 1, f"buffer.capacity must be >= 1, got {cfg.buffer.capacity}")
+
+
+def validate_learners(cfg: Config) -> None:
+    """The learners' values that cannot train (part of :func:`validate`)."""
+
+    need(not cfg.reset.clip_target, "reset.clip_target must be false: the reset reward has no upper bound")
+    need(cfg.rnd.std_window >= 1, f"rnd.std_window must be >= 1, got {cfg.rnd.std_window}")
     for section in ("forward", "reset"):
         s = getattr(cfg, section)
         need(s.learning_rate > 0, f"{section}.learning_rate must be > 0")
         need(0.0 <= s.discount <= 1.0, f"{section}.discount must lie in [0, 1]")
         need(0.0 < s.tau <= 1.0, f"{section}.tau must lie in (0, 1]")
         need(s.alpha >= 0.0, f"{section}.alpha must be >= 0")
+        for beta in ("adam_b1", "adam_b2"):
+            need(
+                0.0 <= getattr(s, beta) < 1.0, f"{section}.{beta} must lie in [0, 1), got {getattr(s, beta)}"
+            )
+    for section in ("rnd", "disc"):
+        rate = getattr(cfg, section).learning_rate
+        need(rate > 0, f"{section}.learning_rate must be > 0, got {rate}")
+    need(cfg.rnd.embedding_size >= 1, f"rnd.embedding_size must be >= 1, got {cfg.rnd.embedding_size}")
     for section in ("forward", "reset", "rnd", "disc"):
         sizes = getattr(cfg, section).hidden_sizes
         need(len(sizes) >= 1 and all(w >= 1 for w in sizes), f"{section}.hidden_sizes must be positive")
+
+
+def _numbers(cfg, prefix: str = ""):
+    """(key, value) of every float set in ``cfg`` (tuples' items too), for the finiteness check."""
+    for f in dataclasses.fields(cfg):
+        value, key = getattr(cfg, f.name), f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            yield from _numbers(value, f"{key}.")
+        elif isinstance(value, float):
+            yield key, value
+        elif isinstance(value, tuple):
+            yield from ((key, v) for v in value if isinstance(v, float))
 
 
 def lambda_groups(c: CurriculumConfig) -> list[tuple[float | None, float | None]]:

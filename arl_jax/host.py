@@ -50,17 +50,31 @@ def available_memory(device: jax.Device) -> int | None:
 
 
 def check_memory(trainer: Trainer, device: jax.Device, n_devices: int = 1) -> None:
-    """Fail before allocating when the buffers cannot fit (each of ``n_devices`` holds its share)."""
-    need = trainer.buffer_bytes() / n_devices
+    """Fail before allocating when the train state cannot fit (each of ``n_devices`` holds its
+    share): its exact size from the state's shapes (``Trainer.state_bytes``), the buffers and the
+    networks with their optimiser states each named where they are what does not fit."""
     have = available_memory(device)
-    if have is not None and need > 0.8 * have:
-        per_slot = need * n_devices / (2 * trainer.n_seeds * trainer.derived.buffer_capacity)
-        fits = int(0.8 * have * n_devices / (2 * trainer.n_seeds * per_slot))
+    if have is None:
+        return
+    budget = 0.8 * have
+    state = trainer.state_bytes() / n_devices
+    if state <= budget:
+        return
+    buffers = trainer.buffer_bytes() / n_devices
+    rest = state - buffers
+    free = f"{device.platform} has {have / 2**30:.1f} GiB free"
+    if rest > budget:
         raise ConfigError(
-            f"replay buffers need {need / 2**30:.1f} GiB per device ({trainer.n_seeds} seeds x 2 buffers x "
-            f"{trainer.derived.buffer_capacity:,} transitions) but {device.platform} has "
-            f"{have / 2**30:.1f} GiB free; use fewer seeds or --set buffer.capacity={fits:,}".replace(",", "")
+            f"the networks, their targets and optimiser states need {rest / 2**30:.1f} GiB per device "
+            f"({trainer.n_seeds} seeds) but {free}; use smaller hidden_sizes or fewer seeds"
         )
+    capacity = trainer.derived.buffer_capacity
+    fits = int((budget - rest) / buffers * capacity)
+    smaller = f" or --set buffer.capacity={fits}" if fits >= trainer.derived.forward_steps else ""
+    raise ConfigError(
+        f"replay buffers need {buffers / 2**30:.1f} GiB per device ({trainer.n_seeds} seeds x 2 buffers x "
+        f"{capacity:,} transitions) but {free}; use fewer seeds{smaller}".replace(",", "")
+    )
 
 
 def reduce_chunk(metrics: dict) -> dict:

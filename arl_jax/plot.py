@@ -535,6 +535,9 @@ def main(argv: list[str] | None = None) -> int:
     except RunError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if args.max_step is not None and args.max_step < 0:
+        print(f"error: --max-step must be >= 0, got {args.max_step}", file=sys.stderr)
+        return 2
     fewest = min(meta["config"]["seeds"] for meta, _ in runs)
     if args.curriculum_seed is not None and not 0 <= args.curriculum_seed < fewest:
         print(f"error: --curriculum-seed must lie in [0, {fewest}) (seeds per group)", file=sys.stderr)

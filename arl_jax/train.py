@@ -8,6 +8,7 @@ dedicated flags (--env, --method, --seeds, --steps, --seed).
 from __future__ import annotations
 
 import argparse
+import errno
 import signal
 import sys
 import time
@@ -16,6 +17,8 @@ from pathlib import Path
 import envs
 from arl_jax import config as config_lib
 from arl_jax.curriculum import RULES
+
+DISK_FULL = 3  # the exit code of a run stopped by a full disk (checkpoint.DiskFull)
 
 # Values that live per seed in the TrainState, so one compiled program trains several at once.
 SWEEPABLE = {
@@ -34,6 +37,8 @@ def sweep_overrides(sweeps: list[str]) -> list[str]:
             raise config_lib.ConfigError(
                 f"--sweep {item!r}: expected KEY=V1,V2,... with KEY one of {', '.join(SWEEPABLE)}"
             )
+        if not [v for v in values.split(",") if v.strip()]:
+            raise config_lib.ConfigError(f"--sweep {item!r}: give at least one value (KEY=V1,V2,...)")
         out.append(f"{SWEEPABLE[key.strip()]}={values}")
     return out
 
@@ -90,6 +95,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--num-processes", type=int, help="multi-host run: number of processes (hosts)")
     p.add_argument("--process-id", type=int, help="multi-host run: this process's index, 0 first")
+    p.add_argument(
+        "--coordinator-timeout",
+        type=int,
+        default=60,
+        metavar="S",
+        help="multi-host run: seconds to wait for the coordinator before giving up (default 60)",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
@@ -102,9 +114,9 @@ def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict)
     saved, pinned = config_lib.saved_run(run_dir)
     cfg = config_lib.load(config_file, overrides, base=saved, **flags)
     done = max((int(p.name) for p in (run_dir / "checkpoints").glob("[0-9]*") if p.name.isdigit()), default=0)
-    if cfg.steps <= done:
+    if cfg.steps < done:  # checked before anything is written (a resume rewrites config.json)
         raise config_lib.ConfigError(
-            f"{run_dir} has done {done:,} steps; --steps {cfg.steps:,} would train none: give more"
+            f"{run_dir} has done {done:,} steps; --steps {cfg.steps:,} is fewer: give at least {done:,}"
         )
     cfg = config_lib.load(None, [f"buffer.capacity={pinned.buffer.capacity}"], base=cfg)
     differences = config_lib.shape_differences(saved, cfg)
@@ -154,8 +166,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None, as_process: bool) -> int:
-    """Exit codes: 0 done, 2 bad input (one line saying why), 130 stopped by Ctrl-C, 143 by
-    SIGTERM."""
+    """Exit codes: 0 done, 2 bad input (one line saying why), 3 the disk is full (what was saved
+    before is intact), 130 stopped by Ctrl-C, 143 by SIGTERM."""
     args = build_parser().parse_args(argv)
     flags = {
         k: v
@@ -186,16 +198,26 @@ def _main(argv: list[str] | None, as_process: bool) -> int:
         from arl_jax.runner import train  # imports jax; after argument errors are reported
         from arl_jax.sharding import initialize_distributed
 
-        initialize_distributed(args.coordinator, args.num_processes, args.process_id)
+        initialize_distributed(
+            args.coordinator, args.num_processes, args.process_id, args.coordinator_timeout
+        )
 
         run_dir = train(
             cfg, out, progress=not args.no_progress, resume=bool(args.resume), hard_quit=as_process
         )
     except (config_lib.ConfigError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
+        return getattr(e, "exit_code", 2)  # checkpoint.DiskFull: DISK_FULL
     except OSError as e:  # e.g. the disk filled up while a metric row was written
-        print(f"error: {e.filename or 'a file of the run'}: {e.strerror or e}", file=sys.stderr)
+        where = e.filename or "a file of the run"
+        if e.errno == errno.ENOSPC:
+            print(
+                f"error: {where}: no space left on the disk; the rows written before are whole and the "
+                "newest checkpoint is intact; free space, then continue with --resume",
+                file=sys.stderr,
+            )
+            return DISK_FULL
+        print(f"error: {where}: {e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:  # a stop (runner.Stopped names its signal), or Ctrl-C before one
         return 128 + getattr(e, "signum", signal.SIGINT)

@@ -190,6 +190,12 @@ class Trainer:
         per = buffer_lib.nbytes(self.derived.buffer_capacity, self.env.observation_size, self.env.action_size)
         return 2 * self.n_seeds * per
 
+    def state_bytes(self) -> int:
+        """Bytes the whole train state of all seeds needs (buffers, networks, targets, optimiser
+        states), from its shapes alone: nothing is allocated."""
+        shapes = jax.eval_shape(self.init, jax.random.PRNGKey(0))
+        return self.n_seeds * sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(shapes))
+
     def seed_keys(self) -> jax.Array:
         """``[n_seeds, 2]``: seed i's key depends on the base seed and i only (not on the seed
         count or ``first_seed``), and seed i of every group gets the same key, so groups are

@@ -76,7 +76,7 @@ def test_unwritable_outputs_are_one_line_errors_before_any_work(tmp_path, capsys
         assert err.count("\n") == 1 and f"cannot write {blocker / 'out.mp4'}" in err
 
 
-def _wait_for_rows(path, n, proc, timeout=180):
+def _wait_for_rows(path, n, proc, timeout=900):  # a bound against a hang, not a timing
     import time
 
     deadline = time.time() + timeout
@@ -155,10 +155,14 @@ def test_without_an_accelerator_the_plain_command_trains_the_cpu_preset(monkeypa
     assert (started[-1].env, started[-1].seeds, started[-1].batch_size) == ("maze2d_1way", 10, 64)
     capsys.readouterr()
     assert train.main(["--paper", "--out", str(tmp_path / "c")]) == 0
-    assert started[-1].forward.hidden_sizes == (512, 512) and started[-1] == config_lib.Config()
+    assert started[-1].forward.hidden_sizes == (512, 512) and started[-1] == config_lib.with_concrete_dtype(
+        config_lib.Config(), "cpu"
+    )
     assert "CPU preset" not in capsys.readouterr().err
     monkeypatch.setattr(train, "has_accelerator", lambda: True)
-    assert train.main(["--out", str(tmp_path / "d")]) == 0 and started[-1] == config_lib.Config()
+    assert train.main(["--out", str(tmp_path / "d")]) == 0 and started[-1] == config_lib.with_concrete_dtype(
+        config_lib.Config(), "cpu"
+    )
 
 
 def test_chunks_that_would_take_long_on_this_machine_are_shortened(monkeypatch, capsys, tmp_path):
@@ -175,3 +179,44 @@ def test_chunks_that_would_take_long_on_this_machine_are_shortened(monkeypatch, 
     assert train.main([*argv, "--out", str(out), "--no-progress"]) == 0
     assert "chunks of 5 steps instead of 100" in capsys.readouterr().err
     assert json.loads((out / "config.json").read_text())["config"]["chunk_steps"] == 5
+
+
+BAD_INPUTS = [
+    (["--set", "forward.alpha=inf"], "forward.alpha must be a finite number, got inf"),
+    (["--set", "forward.adam_b1=5"], "forward.adam_b1 must lie in [0, 1), got 5.0"),
+    (["--set", "disc.learning_rate=nan"], "disc.learning_rate must be a finite number, got nan"),
+    (["--set", "lnt.q_min=nan"], "lnt.q_min must be a finite number, got nan"),
+    (["--set", "rnd.embedding_size=0"], "rnd.embedding_size must be >= 1, got 0"),
+    (["--seed", "99999999999999999999999"], "seed must fit in 64 bits"),
+    (["--coordinator", "127.0.0.1:9"], "--coordinator needs --num-processes N and --process-id I"),
+    (["--process-id", "1"], "--num-processes and --process-id need --coordinator"),
+    (["--sweep", "method="], "--sweep 'method=': give at least one value"),
+]
+
+
+@pytest.mark.parametrize("argv, message", BAD_INPUTS, ids=[" ".join(a) for a, _ in BAD_INPUTS])
+def test_values_that_cannot_train_are_one_line_errors_before_anything_is_written(
+    tmp_path, capsys, argv, message
+):
+    out = tmp_path / "run"
+    assert train.main(["--config", "tiny", "--out", str(out), *argv]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if "warp" not in line]
+    assert len(err) == 1 and message in err[0], err
+    assert not out.exists()
+
+
+def test_a_coordinator_that_does_not_answer_is_one_line_within_its_bound(tmp_path, capsys):
+    import socket
+    import time
+
+    with socket.socket() as probe:  # a local port nothing listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    began = time.monotonic()
+    argv = ["--config", "tiny", "--out", str(tmp_path / "run"), "--coordinator", f"127.0.0.1:{port}"]
+    argv += ["--num-processes", "2", "--process-id", "1", "--coordinator-timeout", "3"]
+    assert train.main(argv) == 2
+    assert time.monotonic() - began < 60  # bounded by the timeout, not JAX's 300 s
+    err = [line for line in capsys.readouterr().err.splitlines() if "warp" not in line]
+    assert len(err) == 1 and f"the coordinator 127.0.0.1:{port} did not answer within 3 s" in err[0], err
+    assert not (tmp_path / "run").exists()

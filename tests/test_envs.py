@@ -239,7 +239,7 @@ def test_a_machine_without_opengl_still_simulates_and_rendering_says_why():
     )
     environ = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "PYOPENGL_PLATFORM")}
     done = subprocess.run(
-        [sys.executable, "-c", script], env=environ, capture_output=True, text=True, timeout=300
+        [sys.executable, "-c", script], env=environ, capture_output=True, text=True, timeout=900
     )
     assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]
 

@@ -146,3 +146,40 @@ def test_sweep_errors_are_clear(tmp_path, capsys):
     assert "equal counts" in capsys.readouterr().err
     assert train.main([*args, "--sweep", "curriculum.lambda1=0.8,0.2"]) == 2  # 0.8 > lambda2 0.7
     assert "lambda1" in capsys.readouterr().err
+
+
+def _fake_run(folder, env, sr):
+    """A run directory of ours on ``env``: two seeds' rows at steps 0 and 100 (all plot reads)."""
+    folder.mkdir(parents=True)
+    config = {"env": env, "method": "ours", "seeds": 2, "eval_episodes": 4}
+    (folder / "config.json").write_text(json.dumps({"config": config, "env": {"layout": env}}))
+    rows = [
+        {
+            "step": step,
+            "seed": seed,
+            "eval/success_rate": sr * step / 100,
+            "eval/avg_steps": 10.0,
+            "curriculum/manual_resets": 1.0,
+        }
+        for step in (0, 100)
+        for seed in (0, 1)
+    ]
+    (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+
+def test_plot_keeps_runs_of_different_envs_apart_and_refuses_bad_inputs_in_one_line(tmp_path, capsys):
+    _fake_run(tmp_path / "a", "maze2d_1way", 1.0)
+    _fake_run(tmp_path / "b", "maze2d_4way", 0.5)
+    assert plot.main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "plots")]) == 0
+    table = (tmp_path / "plots" / "results.md").read_text()
+    assert "| maze2d_1way | maze2d_1way: ours | 100 | 2 |" in table and "1.00 ± 0.00" in table
+    assert "| maze2d_4way | maze2d_4way: ours | 100 | 2 |" in table and "0.50 ± 0.00" in table
+    seeds = (tmp_path / "plots" / "seeds.md").read_text()
+    assert "### maze2d_1way: ours" in seeds and "### maze2d_4way: ours" in seeds
+    capsys.readouterr()
+    assert plot.main([str(tmp_path / "a"), "--max-step", "-1"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --max-step must be >= 0, got -1"
+    (tmp_path / "a" / "config.json").write_text("{not json")
+    assert plot.main([str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "config.json is damaged" in err[0], err

@@ -53,7 +53,7 @@ def test_a_second_run_or_resume_is_refused_while_the_first_runs_and_plot_reads_i
     # A resume refused for its steps leaves the run as it was (it could be resumed later).
     before = (run / "config.json").read_text()
     assert train.main(["--resume", str(run), "--steps", "200", "--no-progress"]) == 2
-    assert "has done 600 steps; --steps 200 would train none" in capsys.readouterr().err
+    assert "has done 600 steps; --steps 200 is fewer: give at least 600" in capsys.readouterr().err
     assert (run / "config.json").read_text() == before
 
 

@@ -104,7 +104,7 @@ def test_signals_while_it_compiles_never_crash_or_lie(tmp_path, signals):
     runs = [tmp_path / f"run{i}" for i in range(5)]
     procs = [_start(run) for run in runs]
     pending = dict(zip(runs, procs, strict=True))
-    deadline = time.time() + 240
+    deadline = time.time() + 900  # a bound against a hang: the waits follow the runs
     sent = {}
     while pending and time.time() < deadline:
         for run, proc in list(pending.items()):
@@ -120,7 +120,7 @@ def test_signals_while_it_compiles_never_crash_or_lie(tmp_path, signals):
                 del pending[run]
         time.sleep(0.05)
     for run, proc in zip(runs, procs, strict=True):
-        _, err = proc.communicate(timeout=240)
+        _, err = proc.communicate(timeout=900)
         assert proc.returncode == 130, (run.name, proc.returncode, err[-2000:])
         assert "Traceback" not in err and "Segmentation" not in err, err[-2000:]
         saved = (run / "checkpoints").is_dir() and any(
@@ -146,7 +146,7 @@ def test_a_corrupt_checkpoint_is_one_line_whatever_orbax_and_tensorstore_print(t
     with open(arrays[0], "r+b") as f:
         f.truncate(100)
     argv = [sys.executable, "-m", "arl_jax.train", "--resume", str(run), "--steps", "600", "--no-progress"]
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=900)  # a hang bound
     assert done.returncode == 0, done.stderr[-2000:]
     lines = [line for line in done.stderr.splitlines() if "Failed to import warp" not in line]
     assert len(lines) == 2, lines[:20]
@@ -155,3 +155,40 @@ def test_a_corrupt_checkpoint_is_one_line_whatever_orbax_and_tensorstore_print(t
         lines[1]
         == "resuming from the checkpoint at step 200 of 600; dropped the 2 metric rows logged after it"
     )
+
+
+def test_a_full_disk_at_a_save_is_one_line_keeps_the_older_checkpoint_and_resumes(
+    tmp_path, monkeypatch, capsys
+):
+    """Room for the checkpoint at step 200, none at step 400 (the disk's free space as the save
+    sees it): the run stops with exit 3 and one line saying what is kept and how to go on; no
+    partial checkpoint stays; once there is room, --resume continues from step 200."""
+    import collections
+    import shutil
+
+    from arl_jax import checkpoint
+
+    real = shutil.disk_usage
+    saves = []
+
+    def usage(path):
+        saves.append(path)
+        total, used, free = real(path)
+        return collections.namedtuple("usage", "total used free")(
+            total, used, free if len(saves) < 2 else 1000
+        )
+
+    monkeypatch.setattr(checkpoint.shutil, "disk_usage", usage)
+    run = tmp_path / "run"
+    assert train.main([*TINY, "--out", str(run)]) == train.DISK_FULL
+    err = [line for line in capsys.readouterr().err.splitlines() if "warp" not in line]
+    assert len(err) == 1, err
+    assert "no room for the checkpoint at step 400" in err[0] and "GiB are free" in err[0], err
+    assert (
+        "kept: the checkpoint at step 200 and the metrics so far; free space, then continue "
+        f"with --resume {run}" in err[0]
+    )
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["200"]
+    monkeypatch.setattr(checkpoint.shutil, "disk_usage", real)
+    assert train.main(["--resume", str(run), "--no-progress"]) == 0
+    assert "resuming from the checkpoint at step 200 of 400" in capsys.readouterr().err

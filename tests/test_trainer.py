@@ -126,14 +126,29 @@ def test_a_seed_alone_equals_the_same_seed_in_a_batch_of_ten(tiny_cfg):
     assert not np.allclose(batch_state.env.obs[0], batch_state.env.obs[1])
 
 
-def test_buffers_that_cannot_fit_fail_with_a_clear_message():
-    from arl_jax.host import check_memory
+def test_a_state_that_cannot_fit_is_refused_naming_what_does_not_fit(monkeypatch):
+    from arl_jax import host
 
-    cfg = config_lib.load(None, ["seeds=1000", "steps=5000000000", "chunk_steps=1000"])
-    trainer = Trainer(cfg)
+    monkeypatch.setattr(host, "available_memory", lambda device: 16 * 2**30)
+    device = jax.devices()[0]
+    # Buffers: 100 seeds x 2 x 5M transitions; the networks fit, so a smaller capacity would do.
+    trainer = Trainer(config_lib.load(None, ["seeds=100", "steps=5000000000", "chunk_steps=1000"]))
     assert trainer.derived.buffer_capacity == 5_000_000
-    with pytest.raises(config_lib.ConfigError, match=r"GiB.*buffer\.capacity="):
-        check_memory(trainer, jax.devices()[0])
+    with pytest.raises(config_lib.ConfigError, match=r"replay buffers need .*GiB.*buffer\.capacity=\d+$"):
+        host.check_memory(trainer, device)
+    # Networks: too wide to fit whatever the buffers; the check counts them from the state's shapes.
+    wide = Trainer(config_lib.load("tiny", ["forward.hidden_sizes=200000,200000"]))
+    with pytest.raises(config_lib.ConfigError, match="networks, their targets and optimiser states need"):
+        host.check_memory(wide, device)
+    # Room for less than one trial's transitions beside the networks: no impossible capacity suggested.
+    tiny = Trainer(config_lib.load("tiny"))
+    rest = tiny.state_bytes() - tiny.buffer_bytes()
+    room = rest + tiny.buffer_bytes() * 0.5 * tiny.derived.forward_steps / tiny.derived.buffer_capacity
+    monkeypatch.setattr(host, "available_memory", lambda device: room / 0.8)
+    with pytest.raises(config_lib.ConfigError, match="use fewer seeds$"):
+        host.check_memory(tiny, device)
+    monkeypatch.setattr(host, "available_memory", lambda device: 16 * 2**30)
+    host.check_memory(Trainer(config_lib.load("tiny")), device)  # what fits passes
 
 
 def test_stacked_roles_and_an_unrolled_loop_equal_the_plain_step():
