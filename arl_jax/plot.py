@@ -16,6 +16,8 @@ Makes, in ``--out`` (default: ``plots/`` beside the first run):
   diagnostics and the forward critic's): where a mean hides one seed's stall or cold start.
 - ``starts.png``: where the trials start, seed by seed: their distance from the goal, C there with
   the band shaded, and C's calibration gap there, against env steps (runs of ours).
+- ``calibration.png``: C at the evaluation's starts (with the reset and the forward policy's
+  action) against the forward policy's success from them, by distance from the goal, at a few steps.
 - ``curriculum_<run>.png``: the discriminator's success probability over the maze at several points
   in training, with the allowed band [lambda1, lambda2] whitened (the paper's Fig. 4 and 5).
 """
@@ -27,6 +29,7 @@ import collections
 import csv
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -249,6 +252,62 @@ def plot_starts(runs, path: Path) -> bool:
             ax.grid(alpha=0.3)
         axes[0].set_ylabel("distance (maze: path cells)")
         axes[1].legend(loc="lower right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
+
+
+CALIBRATION = [
+    ("success", "forward policy's success", "-"),
+    ("c_reset", "C(s, a), a ~ pi_r (the band's check)", "--"),
+    ("c_forward", "C(s, a), a ~ pi_f", ":"),
+]
+
+
+def plot_calibration(runs, path: Path, points: int = 4) -> bool:
+    """C against the forward policy's success by distance from the goal (``calibration/*`` rows: the
+    evaluation's uniform starts binned by distance), mean over seeds, one panel per label, one colour
+    per log step; whether any run logged them."""
+    data: dict = collections.defaultdict(lambda: collections.defaultdict(list))
+    for meta, rows in runs:
+        for row in rows:
+            if "calibration/success_d0" in row:
+                data[label_of(meta, row)][row["step"]].append(row)
+    if not data:
+        return False
+    labels = sorted(data)
+    fig, axes = plt.subplots(1, len(labels), figsize=(5.5 * len(labels), 4), squeeze=False)
+    for ax, label in zip(axes[0], labels, strict=True):
+        steps = spread_steps(data[label], points)
+        colours = plt.cm.viridis(np.linspace(0, 0.9, len(steps)))
+        bins = sorted(
+            {
+                int(k.rsplit("_d", 1)[1])
+                for k in data[label][steps[0]][0]
+                if k.startswith("calibration/success_d")
+            }
+        )
+        for step, colour in zip(steps, colours, strict=True):
+            for name, title, style in CALIBRATION:
+                values = [
+                    [float(r.get(f"calibration/{name}_d{b}") or np.nan) for b in bins]
+                    for r in data[label][step]
+                ]
+                with np.errstate(all="ignore"), warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)  # a bin no seed's starts fell in
+                    mean = np.nanmean(np.asarray(values, np.float64), axis=0)
+                ax.plot(
+                    bins, mean, style, color=colour, label=f"{step:,}: {title}" if name == "success" else None
+                )
+        for _, title, style in CALIBRATION:
+            ax.plot([], [], style, color="grey", label=title)
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("distance from the goal (maze: path cells; last bin: that and beyond)")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, loc="best")
+    fig.suptitle("C against success by distance, at the evaluation starts (mean over seeds)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -557,6 +616,7 @@ def main(argv: list[str] | None = None) -> int:
     table = results_table(runs)
     write_table(table, out)
     starts = plot_starts(runs, out / "starts.png")
+    calibration = plot_calibration(runs, out / "calibration.png")
     (out / "table2.md").write_text(table2(table))
     made = [
         out / "curves.png",
@@ -567,6 +627,7 @@ def main(argv: list[str] | None = None) -> int:
         out / "results.csv",
         out / "table2.md",
     ] + ([out / "starts.png"] if starts else [])
+    made += [out / "calibration.png"] if calibration else []
     for run_dir, (meta, _) in zip(args.runs, runs, strict=True):
         ranges, methods = ranges_of(meta), methods_of(meta)
         for group in banded_groups(meta):

@@ -54,16 +54,44 @@ def evaluate_policy(
     its distribution (``valid``: uniform valid states, ``initial``: the task's initial ones) and
     drawn with its key. All of them run as one batch of episodes: one rollout to trace and
     compile, whatever the number of distributions."""
+    out, _ = evaluate_policy_episodes(env, policy, keys, episodes, horizon)
+    return out
+
+
+def evaluate_policy_episodes(
+    env: Env,
+    policy: Callable[[jax.Array], jax.Array],
+    keys: dict[str, jax.Array],
+    episodes: int,
+    horizon: int,
+) -> tuple[dict[str, dict[str, jax.Array]], dict[str, tuple[EnvState, jax.Array]]]:
+    """:func:`evaluate_policy`'s metrics, and per distribution its episodes' start states and
+    whether each succeeded (``[episodes]`` bool)."""
     samplers = {"valid": env.sample_valid_state, "initial": env.sample_initial_state}
     starts = [jax.vmap(samplers[name])(jax.random.split(key, episodes)) for name, key in keys.items()]
     first = rollout_first_success(env, policy, jax.tree.map(lambda *x: jnp.concatenate(x), *starts), horizon)
-    out = {}
+    out, episodes_of = {}, {}
     for i, name in enumerate(keys):
         mine = first[i * episodes : (i + 1) * episodes]
         out[name] = {
             "avg_steps": jnp.mean(jnp.minimum(mine, horizon).astype(jnp.float32)),
             "success_rate": jnp.mean((mine <= horizon).astype(jnp.float32)),
         }
+        episodes_of[name] = (starts[i], mine <= horizon)
+    return out, episodes_of
+
+
+def by_distance(distance: jax.Array, values: dict[str, jax.Array], bins: int) -> dict[str, jax.Array]:
+    """Each of ``values`` (``[N]``) averaged per distance bin: bin b holds b <= distance < b + 1,
+    the last bin everything beyond; NaN where a bin is empty. Keys ``{name}_d{b}``."""
+    index = jnp.clip(jnp.floor(distance).astype(jnp.int32), 0, bins - 1)
+    count = jax.ops.segment_sum(jnp.ones_like(distance), index, bins)
+    out = {}
+    for name, value in values.items():
+        total = jax.ops.segment_sum(value.astype(jnp.float32), index, bins)
+        mean = jnp.where(count > 0, total / jnp.maximum(count, 1.0), jnp.nan)
+        out.update({f"{name}_d{b}": mean[b] for b in range(bins)})
+    out.update({f"starts_d{b}": count[b] for b in range(bins)})
     return out
 
 

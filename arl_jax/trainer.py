@@ -22,7 +22,7 @@ from arl_jax.config import Config, buffer_capacity, concrete_dtype, derived, wit
 from arl_jax.curriculum import FORWARD, RESET, Curriculum, Group, Limits, Methods, Signals, program_groups
 from arl_jax.discriminator import Discriminator, DiscriminatorState
 from arl_jax.rnd import RND, RNDState
-from arl_jax.rollout import evaluate_policy, soft_return, soft_return_horizon
+from arl_jax.rollout import by_distance, evaluate_policy_episodes, soft_return, soft_return_horizon
 from arl_jax.sac import SAC, SACHyper, SACState, Transition
 from arl_jax.scopes import step_scope
 from arl_jax.sharding import seed_sharding
@@ -145,6 +145,9 @@ def _start_prob(cur: Curriculum, phase: Phase) -> jax.Array:
 def _masked(metrics: dict, prefix: str, keep: jax.Array) -> dict:
     """Namespaced metrics, NaN where the update did not happen (the host takes nanmeans)."""
     return {f"{prefix}/{k}": jnp.where(keep, v, jnp.nan) for k, v in metrics.items()}
+
+
+CALIBRATION_BINS = 8  # distance bins of the calibration diagnostic: 0-1, 1-2, ..., 7 and beyond
 
 
 class Trainer:
@@ -592,7 +595,7 @@ class Trainer:
         params = state.forward.actor_params
         episodes = episodes or self.cfg.eval_episodes
         key_valid, key_initial, key_critic = jax.random.split(key, 3)
-        results = evaluate_policy(
+        results, episodes_of = evaluate_policy_episodes(
             self.env,
             lambda obs: self.forward_sac.deterministic_action(params, obs),
             {"valid": key_valid, "initial": key_initial},
@@ -606,7 +609,29 @@ class Trainer:
                 for m, v in results[name].items()
             },
             **self.forward_critic_check(state, key_critic, episodes),
+            **self.calibration(state, *episodes_of["valid"], jax.random.fold_in(key_valid, 1)),
         }
+
+    def calibration(self, state: TrainState, starts: envs.EnvState, success: jax.Array, key) -> dict:
+        """C against what the forward policy does, by distance from the goal (``env.goal_distance``;
+        path cells for the mazes), over the evaluation's uniform valid starts: per bin, the share of
+        those episodes that succeeded, and C(s, a) there with a ~ pi_r(.|s) (the paper's check) and
+        with a ~ pi_f(.|s). Keys ``calibration/{success,c_reset,c_forward,starts}_d{b}``."""
+        obs = starts.obs
+        k_reset, k_forward = jax.random.split(key)
+        sample = lambda sac, params, k: jax.vmap(sac.sample_action, (None, 0, 0))(  # noqa: E731
+            params, obs, jax.random.split(k, obs.shape[0])
+        )
+        c_reset = self.disc.prob(state.disc, obs, sample(self.reset_sac, state.reset.actor_params, k_reset))
+        c_forward = self.disc.prob(
+            state.disc, obs, sample(self.forward_sac, state.forward.actor_params, k_forward)
+        )
+        binned = by_distance(
+            jax.vmap(self.env.goal_distance)(starts),
+            {"success": success, "c_reset": c_reset, "c_forward": c_forward},
+            CALIBRATION_BINS,
+        )
+        return {f"calibration/{k}": v for k, v in binned.items()}
 
     def forward_critic_check(self, state: TrainState, key: jax.Array, episodes: int) -> dict:
         """``eval/forward_q``: the forward critic's mean Q(s, a), a ~ pi_f, over uniform valid states;

@@ -43,6 +43,9 @@ def test_a_sweep_trains_every_method_and_range_side_by_side(swept_run):
     assert all(r["curriculum/reset_length"] in (None, 50.0) for r in none)
     for key in ("eval_deployed/success_rate", "train/continuing_reward", "curriculum/reset_step_fraction"):
         assert all(key in r for r in last)
+    # C's calibration by distance: every row has its bins, and the bins' start counts add up to the
+    # evaluation's episodes.
+    assert all(sum(r[f"calibration/starts_d{b}"] for b in range(8)) == 4 for r in last)
     assert list(swept_run.glob("events.out.tfevents.*"))
     assert len(list((swept_run / "curriculum_grid").glob("step_*.npy"))) == 3
 
@@ -58,6 +61,8 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
         "results.md",
         "results.csv",
         "table2.md",
+        "starts.png",
+        "calibration.png",
         figure,
     ):
         assert (tmp_path / name).stat().st_size > 1000 or name.endswith((".md", ".csv"))

@@ -52,3 +52,15 @@ def test_trial_outcome_judges_the_last_state_only():
     away = jnp.asarray([[1.0, 0.0], [0.0, 0.0]])
     won = trial_outcome(env, still, states, away, jax.random.PRNGKey(0), 500)
     np.testing.assert_array_equal(np.asarray(won), [False, False])
+
+
+def test_by_distance_averages_each_bin_and_leaves_empty_bins_nan():
+    from arl_jax.rollout import by_distance
+
+    distance = jnp.asarray([0.2, 0.9, 1.5, 9.0, 3.99])
+    out = by_distance(
+        distance, {"success": jnp.asarray([1, 0, 1, 0, 1]), "c": jnp.asarray([0.1, 0.3, 0.5, 0.7, 0.9])}, 4
+    )
+    np.testing.assert_allclose([out[f"success_d{b}"] for b in range(4)], [0.5, 1.0, np.nan, 0.5])
+    np.testing.assert_allclose([out[f"c_d{b}"] for b in range(4)], [0.2, 0.5, np.nan, 0.8], rtol=1e-6)
+    np.testing.assert_allclose([out[f"starts_d{b}"] for b in range(4)], [2, 1, 0, 2])  # 9.0 in the last bin
