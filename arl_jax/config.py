@@ -20,6 +20,7 @@ from typing import Any
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 COMPUTE_DTYPES = ("auto", "float32", "bfloat16")
+DISC_INPUTS = ("state_action", "state")
 TRIAL_ENDS = ("horizon", "first_success")
 REWARD_SCALES = ("recent", "all_time", "raw")
 DISC_BALANCES = ("transition", "trial")
@@ -85,6 +86,10 @@ class DiscriminatorConfig:
     """Train on the newest ``window`` labelled forward transitions only (50,000: the last 100
     trials of 500 steps), so old labels age out and C follows the forward policy as it improves;
     0: on all of the forward buffer (the paper's). Why the default differs: README, where we differ."""
+    inputs: str = "state_action"
+    """What C reads: state_action, C(s, a) as the paper defines it (the band checked at the action
+    ``curriculum.score_with_forward_action`` names), or state, C(s): the action is left out (zeros)
+    in training and in every check. Not yet measured at the paper's settings."""
     balance: str = "transition"
     """How C's batch weighs its data: transition (each labelled transition alike: the paper's) or
     trial (each trial alike, spread over its steps up to and including its first step into the
@@ -458,6 +463,10 @@ def validate(cfg: Config) -> None:
         f"rnd.reward_scale must be one of {', '.join(REWARD_SCALES)}, got {cfg.rnd.reward_scale!r}",
     )
     need(cfg.disc.window >= 0, f"disc.window must be >= 0 (0: the whole buffer), got {cfg.disc.window}")
+    need(
+        cfg.disc.inputs in DISC_INPUTS,
+        f"disc.inputs must be one of {', '.join(DISC_INPUTS)}, got {cfg.disc.inputs!r}",
+    )
     need(
         cfg.disc.balance in DISC_BALANCES,
         f"disc.balance must be one of {', '.join(DISC_BALANCES)}, got {cfg.disc.balance!r}",

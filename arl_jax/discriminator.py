@@ -32,9 +32,13 @@ class Discriminator:
         params = self.net.init(key, jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.action_size)))
         return DiscriminatorState(params=params, opt_state=self.optimizer.init(params))
 
+    def _action(self, action: jax.Array) -> jax.Array:
+        """The action C reads: zeros where it reads the state alone (``disc.inputs=state``)."""
+        return jnp.zeros_like(action) if self.cfg.inputs == "state" else action
+
     def prob(self, state: DiscriminatorState, obs: jax.Array, action: jax.Array) -> jax.Array:
-        """C(s, a) in [0, 1]."""
-        return jax.nn.sigmoid(self.net.apply(state.params, obs, action))
+        """C(s, a) in [0, 1] (C(s) with ``disc.inputs=state``)."""
+        return jax.nn.sigmoid(self.net.apply(state.params, obs, self._action(action)))
 
     @step_scope("disc_update")
     def update(
@@ -46,6 +50,8 @@ class Discriminator:
         weight: jax.Array,
     ):
         """One RMSprop step on the weighted mean BCE; weight 0 drops a sample (unfinished trial)."""
+
+        action = self._action(action)
 
         def loss_fn(params):
             return self.loss_of_logits(self.net.apply(params, obs, action), label, weight)

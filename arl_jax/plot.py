@@ -383,27 +383,40 @@ def _cell(value, digits: int) -> str:
 
 
 def results_table(runs) -> list[dict]:
+    """Per run and label at its last log step: AS, SR and MR (mean and std over seeds), AS over the
+    successful episodes only (``AS_succ``), MR per million steps (``MR_per_M``), and the untrained
+    policy's SR and AS at step 0 (``SR0``, ``AS0``), so a reader sees how much was learned."""
     table = []
     for meta, rows in runs:
         last = max(r["step"] for r in rows)
         final = [r for r in rows if r["step"] == last]
         for label in sorted({label_of(meta, r) for r in final}):
             group = [r for r in final if label_of(meta, r) == label]
+            start = [r for r in rows if r["step"] == 0 and label_of(meta, r) == label]
             entry = {"env": meta["config"]["env"], "method": label, "steps": last, "seeds": len(group)}
-            for key, name in (
-                ("eval/avg_steps", "AS"),
-                ("eval/success_rate", "SR"),
-                ("curriculum/manual_resets", "MR"),
+            for key, name, rows_of in (
+                ("eval/avg_steps", "AS", group),
+                ("eval/success_rate", "SR", group),
+                ("curriculum/manual_resets", "MR", group),
+                ("eval/success_steps", "AS_succ", group),
+                ("eval/success_rate", "SR0", start),
+                ("eval/avg_steps", "AS0", start),
             ):
-                values = [r[key] for r in group if r.get(key) is not None]
-                entry[f"{name}_mean"] = float(np.mean(values))
-                entry[f"{name}_std"] = float(np.std(values))
+                values = [float(r[key]) for r in rows_of if r.get(key) is not None]
+                values = [v for v in values if np.isfinite(v)]
+                entry[f"{name}_mean"] = float(np.mean(values)) if values else float("nan")
+                entry[f"{name}_std"] = float(np.std(values)) if values else float("nan")
+            per_million = 1e6 / last if last else float("nan")
+            entry["MR_per_M_mean"] = entry["MR_mean"] * per_million
+            entry["MR_per_M_std"] = entry["MR_std"] * per_million
             table.append(entry)
     return table
 
 
 def _mean_std(entry: dict, name: str, digits: int) -> str:
-    """A results_table entry's ``name`` (AS, SR or MR) as mean ± std."""
+    """A results_table entry's ``name`` (AS, SR, MR, ...) as mean ± std; "-" where nothing was measured."""
+    if not np.isfinite(entry[f"{name}_mean"]):
+        return "-"
     return f"{entry[f'{name}_mean']:.{digits}f} ± {entry[f'{name}_std']:.{digits}f}"
 
 
@@ -413,14 +426,15 @@ def write_table(table: list[dict], out: Path) -> None:
         writer.writeheader()
         writer.writerows(table)
     lines = [
-        "| env | method | steps | seeds | AS (lower is better) | SR (higher is better) "
-        "| MR (lower is better) |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| env | method | steps | seeds | AS (lower is better) | AS of successes | SR (higher is better) "
+        "| SR at step 0 | AS at step 0 | MR (lower is better) | MR per 1M steps |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for t in table:
         lines.append(
-            f"| {t['env']} | {t['method']} | {t['steps']:,} | {t['seeds']} "
-            f"| {_mean_std(t, 'AS', 1)} | {_mean_std(t, 'SR', 2)} | {_mean_std(t, 'MR', 1)} |"
+            f"| {t['env']} | {t['method']} | {t['steps']:,} | {t['seeds']} | {_mean_std(t, 'AS', 1)} "
+            f"| {_mean_std(t, 'AS_succ', 1)} | {_mean_std(t, 'SR', 2)} | {_mean_std(t, 'SR0', 2)} "
+            f"| {_mean_std(t, 'AS0', 1)} | {_mean_std(t, 'MR', 1)} | {_mean_std(t, 'MR_per_M', 0)} |"
         )
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
@@ -483,24 +497,27 @@ def table2(table: list[dict]) -> str:
     methods = sorted({t["method"] for t in table}, key=_table2_rank)
     cells = {(t["method"], t["env"]): t for t in table}
     columns = [
-        f"{e} AS | {e} SR | {e} MR | {e} step"
+        f"{e} AS | {e} AS of successes | {e} SR | {e} SR at step 0 | {e} MR | {e} MR per 1M steps | {e} step"
         + (f" | {e} Table II AS / SR / MR" if e in PAPER_TABLE2 else "")
         for e in env_names
     ]
     header = "| method | " + " | ".join(columns) + " |"
-    widths = sum(5 if e in PAPER_TABLE2 else 4 for e in env_names)
+    widths = sum(8 if e in PAPER_TABLE2 else 7 for e in env_names)
     lines = [header, "| --- |" + " --- |" * widths]
     for method in methods:
         row = [method]
         for env in env_names:
             t = cells.get((method, env))
             if t is None:
-                row += ["-"] * 4
+                row += ["-"] * 7
             else:
                 row += [
                     _mean_std(t, "AS", 1),
+                    _mean_std(t, "AS_succ", 1),
                     _mean_std(t, "SR", 2),
-                    _mean_std(t, "MR", 0),
+                    _mean_std(t, "SR0", 2),
+                    _mean_std(t, "MR", 1),
+                    _mean_std(t, "MR_per_M", 0),
                     f"{t['steps']:,} ({t['seeds']} seed{'s' if t['seeds'] != 1 else ''})",
                 ]
             if env in PAPER_TABLE2:

@@ -50,10 +50,10 @@ def evaluate_policy(
     episodes: int,
     horizon: int,
 ) -> dict[str, dict[str, jax.Array]]:
-    """AS and SR of ``policy`` from ``episodes`` initial states per entry of ``keys``, each named by
-    its distribution (``valid``: uniform valid states, ``initial``: the task's initial ones) and
-    drawn with its key. All of them run as one batch of episodes: one rollout to trace and
-    compile, whatever the number of distributions."""
+    """AS, SR and AS over the successful episodes of ``policy`` from ``episodes`` initial states per
+    entry of ``keys``, each named by its distribution (``valid``: uniform valid states,
+    ``initial``: the task's initial ones) and drawn with its key. All of them run as one batch of
+    episodes: one rollout to trace and compile, whatever the number of distributions."""
     out, _ = evaluate_policy_episodes(env, policy, keys, episodes, horizon)
     return out
 
@@ -73,9 +73,14 @@ def evaluate_policy_episodes(
     out, episodes_of = {}, {}
     for i, name in enumerate(keys):
         mine = first[i * episodes : (i + 1) * episodes]
+        won = mine <= horizon
         out[name] = {
             "avg_steps": jnp.mean(jnp.minimum(mine, horizon).astype(jnp.float32)),
-            "success_rate": jnp.mean((mine <= horizon).astype(jnp.float32)),
+            "success_rate": jnp.mean(won.astype(jnp.float32)),
+            # The other reading of "average episode steps": over the successful episodes only
+            # (NaN if none succeeded); Table II's rows fit one or the other (docs/paper.md).
+            "success_steps": jnp.sum(jnp.where(won, mine, 0))
+            / jnp.where(jnp.any(won), jnp.sum(won), jnp.nan),
         }
         episodes_of[name] = (starts[i], mine <= horizon)
     return out, episodes_of

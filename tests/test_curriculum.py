@@ -125,3 +125,23 @@ def test_the_band_is_checked_at_the_action_its_key_names(forward_action, hands_o
     assert bool(phase.trial_begins) is hands_over
     expected = 0.5 if forward_action else float(jax.nn.sigmoid(-5.0))
     assert float(phase.disc_prob) == pytest.approx(expected, rel=1e-6)
+
+
+def test_a_state_only_discriminator_ignores_the_action_in_training_and_in_the_check():
+    import jax
+
+    from arl_jax.discriminator import Discriminator
+
+    cfg = config_lib.load("tiny", ["disc.inputs=state"]).disc
+    disc = Discriminator(2, 2, cfg)
+    state = disc.init(jax.random.PRNGKey(0))
+    obs = jnp.ones((3, 2))
+    a, b = jnp.ones((3, 2)), -jnp.ones((3, 2))
+    assert jnp.array_equal(disc.prob(state, obs, a), disc.prob(state, obs, b))
+    trained_a, _ = disc.update(state, obs, a, jnp.ones(3), jnp.ones(3))
+    trained_b, _ = disc.update(state, obs, b, jnp.ones(3), jnp.ones(3))
+    assert jax.tree.all(jax.tree.map(jnp.array_equal, trained_a.params, trained_b.params))
+    paper = Discriminator(2, 2, config_lib.load("tiny").disc)  # C(s, a): the action matters
+    assert not jnp.array_equal(paper.prob(state, obs, a), paper.prob(state, obs, b))
+    with pytest.raises(config_lib.ConfigError, match="disc.inputs must be one of state_action, state"):
+        config_lib.load("tiny", ["disc.inputs=action"])

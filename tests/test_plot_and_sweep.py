@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from arl_jax import plot, train
@@ -92,12 +93,18 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
     assert [p.name for p in tmp_path.glob("curriculum_*.png")] == [figure]
     table = (tmp_path / "results.md").read_text()
     assert "ours [none]" in table and "ours [0.3/0.7]" in table and "| r3l |" in table and "± " in table
-    # Table II's layout: a row per method, AS, SR, MR and the step per task.
+    # Table II's layout: a row per method, AS (both readings), SR beside the untrained policy's,
+    # MR at the step read and per million steps, and the step per task.
     lines = (tmp_path / "table2.md").read_text().splitlines()
     assert lines[0] == (
-        "| method | maze2d_1way AS | maze2d_1way SR | maze2d_1way MR | maze2d_1way step "
+        "| method | maze2d_1way AS | maze2d_1way AS of successes | maze2d_1way SR "
+        "| maze2d_1way SR at step 0 | maze2d_1way MR | maze2d_1way MR per 1M steps | maze2d_1way step "
         "| maze2d_1way Table II AS / SR / MR |"
     )
+    entry = next(t for t in plot.results_table(runs) if t["method"] == "r3l")
+    step0 = [r for r in plot.load_run(swept_run)[1] if r["step"] == 0 and r["method"] == "r3l"]
+    assert entry["SR0_mean"] == pytest.approx(np.mean([r["eval/success_rate"] for r in step0]))
+    assert entry["MR_per_M_mean"] == pytest.approx(entry["MR_mean"] * 1e6 / 400)
     assert [line.split(" | ")[0] for line in lines[2:]] == ["| r3l", "| ours [0.3/0.7]", "| ours [none]"]
     assert all(line.split(" | ")[-2] == "400 (2 seeds)" for line in lines[2:])
     # Beside each method, the paper's own numbers for it on that task.
