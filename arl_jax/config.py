@@ -353,26 +353,11 @@ def load(
     return cfg
 
 
-# Keys an older run's config.json may hold that no longer exist: speed options that never changed
-# what was learned (stack_learners: the learners' stacked pass, slower on the card than the plain
-# updates and removed; benchmarks/RESULTS.md).
-RETIRED_KEYS = ("stack_learners",)
-
-
 def from_dict(data: dict[str, Any]) -> Config:
-    """Rebuild a Config saved by :func:`to_dict` (an older run's retired keys dropped)."""
-    cfg = _apply(Config(), {k: v for k, v in data.items() if k not in RETIRED_KEYS})
+    """Rebuild a Config saved by :func:`to_dict`."""
+    cfg = _apply(Config(), data)
     validate(cfg)
     return cfg
-
-
-# On 2026-12-18 the point-mass mazes took Table II's scale under the paper's names; the layouts runs
-# had used until then went on as these envs. A run written before has no layout in its meta's env.
-RENAMED_ENVS = {
-    "maze2d_1way": "maze2d_1way_long",
-    "maze2d_2way": "maze2d_2way_long",
-    "maze2d_4way": "maze2d_4way_long",
-}
 
 
 def concrete_dtype(name: str, backend: str) -> str:
@@ -384,31 +369,6 @@ def concrete_dtype(name: str, backend: str) -> str:
 
 def with_concrete_dtype(cfg: Config, backend: str) -> Config:
     return dataclasses.replace(cfg, compute_dtype=concrete_dtype(cfg.compute_dtype, backend))
-
-
-def read_meta(run_dir: Path) -> dict:
-    """A run directory's config.json, with a run from before the maze resize (no layout recorded)
-    pointed at the env it actually trained on. ConfigError if it is no run."""
-    path = Path(run_dir) / "config.json"
-    if not path.is_file():
-        raise ConfigError(f"{run_dir} is not a run directory (no config.json)")
-    try:
-        meta = json.loads(path.read_text())
-        meta["config"]
-    except (ValueError, KeyError, TypeError) as e:
-        raise ConfigError(f"{path} is damaged ({e}); restore it, or train in a new --out") from None
-    env = meta["config"].get("env", Config.env)
-    if env in RENAMED_ENVS and "layout" not in meta.get("env", {}):
-        meta["config"] = {**meta["config"], "env": RENAMED_ENVS[env]}
-    return meta
-
-
-def saved_run(run_dir: Path) -> tuple[Config, Config]:
-    """A run directory's saved config, and the same with ``buffer.capacity`` pinned to the buffers
-    it allocated (so restoring with more steps never grows them). ConfigError if it is no run."""
-    meta = read_meta(run_dir)
-    saved = from_dict(meta["config"])
-    return saved, with_buffer_capacity(saved, meta["derived"]["buffer_capacity"])
 
 
 def with_buffer_capacity(cfg: Config, capacity: int) -> Config:
@@ -567,36 +527,11 @@ class Derived:
     buffer_capacity: int
 
 
-SHAPE_KEYS = (
-    "env",
-    "seeds",
-    "first_seed",
-    "curriculum.sweep_lambda1",
-    "curriculum.sweep_lambda2",
-    "forward.hidden_sizes",
-    "reset.hidden_sizes",
-    "rnd.hidden_sizes",
-    "rnd.embedding_size",
-    "disc.hidden_sizes",
-    "method",
-    "sweep_method",
-)
-
-
 def get_key(cfg: Config, key: str) -> Any:
     value = cfg
     for part in key.split("."):
         value = getattr(value, part)
     return value
-
-
-def shape_differences(old: Config, new: Config) -> list[str]:
-    """What differs between two configs in ways a saved train state cannot follow."""
-    return [
-        f"{k}: {get_key(old, k)!r} -> {get_key(new, k)!r}"
-        for k in SHAPE_KEYS
-        if get_key(old, k) != get_key(new, k)
-    ]
 
 
 def buffer_capacity(cfg: Config) -> int:

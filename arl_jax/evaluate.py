@@ -1,7 +1,7 @@
 """Command line: AS and SR of a checkpoint's deterministic forward policy, its critic's bias, its
 curriculum heatmap, a video and its discriminator's data by maze cell: ``python -m arl_jax.evaluate
 RUN_DIR_OR_CHECKPOINT [--episodes N] [--seed-index i] [--heatmap F] [--video F.mp4] [--labels]``.
-The rollouts themselves are :mod:`arl_jax.rollout`'s, through :meth:`Trainer.evaluate` (the
+The rollouts themselves are :mod:`arl_jax.algorithm.rollout`'s, through :meth:`Trainer.evaluate` (the
 evaluation training logs); the cell table is :mod:`arl_jax.labels`'s.
 """
 
@@ -16,12 +16,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from arl_jax import checkpoint as checkpoint_lib
 from arl_jax import config as config_lib
 from arl_jax import labels
-from arl_jax.paths import unwritable_file
-from arl_jax.run_dir import RunDirectory
-from arl_jax.trainer import Trainer, trainer_for
+from arl_jax.algorithm.trainer import Trainer, trainer_for
+from arl_jax.run import checkpoint as checkpoint_lib
+from arl_jax.run import saved
+from arl_jax.run.paths import unwritable_file
+from arl_jax.run.run_dir import RunDirectory
 
 
 def _load(target: Path, seed_index: int | None, buffers: bool = False):
@@ -38,7 +39,7 @@ def _load(target: Path, seed_index: int | None, buffers: bool = False):
     if not (run_dir / "config.json").is_file():
         raise checkpoint_lib.CheckpointError(f"{target} is neither a run directory nor a checkpoint folder")
     RunDirectory(run_dir).note_if_running()
-    _, cfg = config_lib.saved_run(run_dir)
+    _, cfg = saved.saved_run(run_dir)
     mngr = checkpoint_lib.manager(run_dir, keep=cfg.checkpoint.keep, read_only=True)
     if mngr.latest_step() is None or (step is not None and step not in mngr.all_steps()):
         raise checkpoint_lib.CheckpointError(

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from arl_jax.rollout import trial_outcome
+from arl_jax.algorithm.rollout import trial_outcome
 from envs.maze_task import MazeTask
 
 START_SPREAD = 0.3  # fresh starts: the cell's centre plus up to this many cell widths per axis

@@ -40,10 +40,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from arl_jax.config import read_meta  # noqa: E402
-from arl_jax.metrics_file import read_lines  # noqa: E402
-from arl_jax.paths import unwritable_folder  # noqa: E402
-from arl_jax.run_dir import RunDirectory  # noqa: E402
+from arl_jax.run.metrics_file import read_lines  # noqa: E402
+from arl_jax.run.paths import unwritable_folder  # noqa: E402
+from arl_jax.run.run_dir import RunDirectory  # noqa: E402
+from arl_jax.run.saved import read_meta  # noqa: E402
 
 CURVES = [
     ("eval/success_rate", "success rate (SR)", "fraction of {episodes} uniform starts per seed"),
@@ -588,6 +588,39 @@ def plot_curriculum(
     return True
 
 
+def write_all(runs, run_dirs: list[Path], out: Path, curriculum_seed: int | None) -> list[Path]:
+    """Every figure and table of the module docstring into ``out``; the paths made."""
+    plot_curves(runs, out / "curves.png")
+    plot_diagnostics(runs, out / "diagnostics.png")
+    (out / "diagnostics.md").write_text(diagnostics_table(runs))
+    (out / "seeds.md").write_text(seeds_table(runs))
+    table = results_table(runs)
+    write_table(table, out)
+    starts = plot_starts(runs, out / "starts.png")
+    calibration = plot_calibration(runs, out / "calibration.png")
+    (out / "table2.md").write_text(table2(table))
+    made = [
+        out / "curves.png",
+        out / "diagnostics.png",
+        out / "diagnostics.md",
+        out / "seeds.md",
+        out / "results.md",
+        out / "results.csv",
+        out / "table2.md",
+    ] + ([out / "starts.png"] if starts else [])
+    made += [out / "calibration.png"] if calibration else []
+    for run_dir, (meta, _) in zip(run_dirs, runs, strict=True):
+        ranges, methods = ranges_of(meta), methods_of(meta)
+        for group in banded_groups(meta):
+            # A sweep gets one figure per group, named after its method and range.
+            suffix = f"_{methods[group]}" if len(set(methods)) > 1 else ""
+            suffix += f"_{ranges[group].replace('/', '-')}" if methods.count(methods[group]) > 1 else ""
+            path = out / f"curriculum_{run_dir.name}{suffix}.png"
+            if plot_curriculum(run_dir, meta, path, group, seed=curriculum_seed):
+                made.append(path)
+    return made
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m arl_jax.plot",
@@ -626,34 +659,7 @@ def main(argv: list[str] | None = None) -> int:
     name_repeated_methods(args.runs, runs)
     if args.max_step is not None:
         runs = [(meta, [r for r in rows if r["step"] <= args.max_step]) for meta, rows in runs]
-    plot_curves(runs, out / "curves.png")
-    plot_diagnostics(runs, out / "diagnostics.png")
-    (out / "diagnostics.md").write_text(diagnostics_table(runs))
-    (out / "seeds.md").write_text(seeds_table(runs))
-    table = results_table(runs)
-    write_table(table, out)
-    starts = plot_starts(runs, out / "starts.png")
-    calibration = plot_calibration(runs, out / "calibration.png")
-    (out / "table2.md").write_text(table2(table))
-    made = [
-        out / "curves.png",
-        out / "diagnostics.png",
-        out / "diagnostics.md",
-        out / "seeds.md",
-        out / "results.md",
-        out / "results.csv",
-        out / "table2.md",
-    ] + ([out / "starts.png"] if starts else [])
-    made += [out / "calibration.png"] if calibration else []
-    for run_dir, (meta, _) in zip(args.runs, runs, strict=True):
-        ranges, methods = ranges_of(meta), methods_of(meta)
-        for group in banded_groups(meta):
-            # A sweep gets one figure per group, named after its method and range.
-            suffix = f"_{methods[group]}" if len(set(methods)) > 1 else ""
-            suffix += f"_{ranges[group].replace('/', '-')}" if methods.count(methods[group]) > 1 else ""
-            path = out / f"curriculum_{run_dir.name}{suffix}.png"
-            if plot_curriculum(run_dir, meta, path, group, seed=args.curriculum_seed):
-                made.append(path)
+    made = write_all(runs, args.runs, out, args.curriculum_seed)
     print("\n".join(str(m) for m in made))
     return 0
 

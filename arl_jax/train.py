@@ -16,7 +16,8 @@ from pathlib import Path
 
 import envs
 from arl_jax import config as config_lib
-from arl_jax.curriculum import RULES
+from arl_jax.algorithm.curriculum import RULES
+from arl_jax.run import saved as saved_lib
 
 DISK_FULL = 3  # the exit code of a run stopped by a full disk (checkpoint.DiskFull)
 
@@ -108,10 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict):
     """The saved run's config with the new overrides; refused if they change the state's shapes."""
-    from arl_jax.run_dir import RunDirectory
+    from arl_jax.run.run_dir import RunDirectory
 
     RunDirectory(run_dir).refuse_if_running()
-    saved, pinned = config_lib.saved_run(run_dir)
+    saved, pinned = saved_lib.saved_run(run_dir)
     cfg = config_lib.load(config_file, overrides, base=saved, **flags)
     done = max((int(p.name) for p in (run_dir / "checkpoints").glob("[0-9]*") if p.name.isdigit()), default=0)
     if cfg.steps < done:  # checked before anything is written (a resume rewrites config.json)
@@ -119,7 +120,7 @@ def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict)
             f"{run_dir} has done {done:,} steps; --steps {cfg.steps:,} is fewer: give at least {done:,}"
         )
     cfg = config_lib.load(None, [f"buffer.capacity={pinned.buffer.capacity}"], base=cfg)
-    differences = config_lib.shape_differences(saved, cfg)
+    differences = saved_lib.shape_differences(saved, cfg)
     if differences:
         raise config_lib.ConfigError(
             f"cannot resume {run_dir} with a config that changes the train state: " + "; ".join(differences)
@@ -130,8 +131,8 @@ def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict)
 def cpu_note(overrides: list[str], flags: dict) -> str:
     """What the paper's settings would cost on this machine (estimated before compiling anything),
     and what runs instead."""
-    from arl_jax.runner import step_seconds_estimate
-    from arl_jax.trainer import Trainer
+    from arl_jax.algorithm.trainer import Trainer
+    from arl_jax.run.runner import step_seconds_estimate
 
     paper = config_lib.load(None, overrides, **flags)
     hours = step_seconds_estimate(Trainer(paper)) * paper.steps / 3600
@@ -195,8 +196,8 @@ def _main(argv: list[str] | None, as_process: bool) -> int:
             cfg = config_lib.with_concrete_dtype(cfg, backend())
             methods = "+".join(cfg.sweep_method) or cfg.method
             out = args.out or Path("runs") / f"{cfg.env}-{methods}-{time.strftime('%Y%m%d-%H%M%S')}"
-        from arl_jax.runner import train  # imports jax; after argument errors are reported
-        from arl_jax.sharding import initialize_distributed
+        from arl_jax.algorithm.sharding import initialize_distributed
+        from arl_jax.run.runner import train  # imports jax; after argument errors are reported
 
         initialize_distributed(
             args.coordinator, args.num_processes, args.process_id, args.coordinator_timeout

@@ -21,11 +21,11 @@ import sys
 import jax
 import jax.numpy as jnp
 
-from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
-from arl_jax.host import compile_and_time, median, versions
-from arl_jax.sac import Transition
-from arl_jax.trainer import Trainer
+from arl_jax.algorithm import buffer as buffer_lib
+from arl_jax.algorithm.trainer import Trainer
+from arl_jax.learners.sac import Transition
+from arl_jax.run.host import compile_and_time, median, versions
 from arl_jax.trees import select_tree
 
 

@@ -15,7 +15,7 @@ import time
 import jax
 
 import envs
-from arl_jax.host import versions
+from arl_jax.run.host import versions
 
 
 def measure(env: envs.Env, batch: int, steps: int, repeats: int) -> dict:

@@ -30,8 +30,8 @@ from throughput import benchmark_config, chunk_program  # beside this script
 
 from arl_jax import config as config_lib
 from arl_jax import scopes
-from arl_jax.host import kernels_by_kind, kernels_by_scope
-from arl_jax.trainer import Trainer
+from arl_jax.algorithm.trainer import Trainer
+from arl_jax.run.host import kernels_by_kind, kernels_by_scope
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

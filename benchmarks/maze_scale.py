@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from arl_jax.rollout import evaluate_policy
+from arl_jax.algorithm.rollout import evaluate_policy
 from envs.antmaze import AntMaze
 from envs.maze_task import SUCCESS_RADIUS
 

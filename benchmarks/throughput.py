@@ -27,7 +27,8 @@ import jax
 
 from arl_jax import config as config_lib
 from arl_jax import scopes
-from arl_jax.host import (
+from arl_jax.algorithm.trainer import Trainer
+from arl_jax.run.host import (
     check_memory,
     compile_and_time,
     kernels_by_kind,
@@ -36,7 +37,6 @@ from arl_jax.host import (
     reduce_chunk,
     versions,
 )
-from arl_jax.trainer import Trainer
 
 
 def chunk_program(trainer: Trainer):

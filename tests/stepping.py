@@ -7,7 +7,7 @@ import jax
 import numpy as np
 
 from arl_jax import config as config_lib
-from arl_jax.trainer import Trainer
+from arl_jax.algorithm.trainer import Trainer
 
 T_RESET, T_FORWARD = 5, 7
 

@@ -2,8 +2,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from arl_jax import buffer as buffer_lib
-from arl_jax.sac import Transition
+from arl_jax.algorithm import buffer as buffer_lib
+from arl_jax.learners.sac import Transition
 
 
 def transition(i):

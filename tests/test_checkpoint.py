@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 from stepping import metric_rows
 
-from arl_jax import checkpoint as checkpoint_lib
 from arl_jax import config as config_lib
-from arl_jax import evaluate, runner, train
-from arl_jax.trainer import Trainer
+from arl_jax import evaluate, train
+from arl_jax.algorithm.trainer import Trainer
+from arl_jax.run import checkpoint as checkpoint_lib
+from arl_jax.run import runner
+from arl_jax.run.saved import saved_run
 
 # The CLI test's program too, so the persistent compilation cache serves both.
 TINY = ["--config", "tiny", "--no-progress"]
@@ -97,7 +99,7 @@ def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     bare = tmp_path / "bare"
     shutil.copytree(part, bare)
     mngr = checkpoint_lib.manager(bare, keep=3)
-    trainer = Trainer(config_lib.saved_run(bare)[1])
+    trainer = Trainer(saved_run(bare)[1])
     state = checkpoint_lib.restore(mngr, 400, trainer.init_all(), include_buffers=False)
     checkpoint_lib.save(mngr, 500, state, {}, include_buffers=False)
     assert evaluate.main([str(bare), "--labels"]) == 2

@@ -38,7 +38,7 @@ def test_cli_runs_the_tiny_config_and_writes_the_run_directory(tmp_path, capsys)
     # A second run into the same directory is refused rather than mixed in.
     assert train.main(["--config", "tiny", "--out", str(out), "--no-progress"]) == 2
     # A second run of the config in this process reuses its programs, and repeats the first exactly.
-    from arl_jax import runner
+    from arl_jax.run import runner
 
     hits = runner.programs_for.cache_info().hits
     again = tmp_path / "again"
@@ -140,7 +140,7 @@ def test_ctrl_c_says_what_it_does_and_stops_in_seconds_and_saves_are_bounded_in_
 
 
 def test_without_an_accelerator_the_plain_command_trains_the_cpu_preset(monkeypatch, capsys, tmp_path):
-    from arl_jax import runner
+    from arl_jax.run import runner
 
     started = []
     monkeypatch.setattr(train, "has_accelerator", lambda: False)
@@ -166,7 +166,7 @@ def test_without_an_accelerator_the_plain_command_trains_the_cpu_preset(monkeypa
 
 
 def test_chunks_that_would_take_long_on_this_machine_are_shortened(monkeypatch, capsys, tmp_path):
-    from arl_jax import runner
+    from arl_jax.run import runner
 
     cfg = config_lib.load("tiny", ["steps=400", "eval_every=200", "chunk_steps=100"])
     assert runner.chunk_for(cfg, step_s=0.001) == 100  # 0.1 s a chunk: as configured

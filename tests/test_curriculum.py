@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import pytest
 
 from arl_jax import config as config_lib
-from arl_jax.curriculum import RULES, Limits, Signals, band_contains, get_rule
+from arl_jax.algorithm.curriculum import RULES, Limits, Signals, band_contains, get_rule
 
 T = 5
 
@@ -114,7 +114,7 @@ def test_the_band_is_checked_at_the_action_its_key_names(forward_action, hands_o
     C(s, a_r) = 0.007 below it, so only the forward action's score hands over."""
     import jax
 
-    from arl_jax.trainer import Actions, Trainer
+    from arl_jax.algorithm.trainer import Actions, Trainer
 
     option = f"curriculum.score_with_forward_action={str(forward_action).lower()}"
     trainer = Trainer(config_lib.load("tiny", [option]))
@@ -130,7 +130,7 @@ def test_the_band_is_checked_at_the_action_its_key_names(forward_action, hands_o
 def test_a_state_only_discriminator_ignores_the_action_in_training_and_in_the_check():
     import jax
 
-    from arl_jax.discriminator import Discriminator
+    from arl_jax.learners.discriminator import Discriminator
 
     cfg = config_lib.load("tiny", ["disc.inputs=state"]).disc
     disc = Discriminator(2, 2, cfg)

@@ -6,10 +6,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
-from arl_jax.sac import SAC, Transition
-from arl_jax.trainer import Trainer
+from arl_jax.algorithm import buffer as buffer_lib
+from arl_jax.algorithm.trainer import Trainer
+from arl_jax.learners.sac import SAC, Transition
 
 
 def write_trials(trials, capacity=64, window=8):

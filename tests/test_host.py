@@ -3,7 +3,7 @@
 import jax
 import jax.numpy as jnp
 
-from arl_jax.host import kernel_launches, kernels_by_kind, kernels_by_scope
+from arl_jax.run.host import kernel_launches, kernels_by_kind, kernels_by_scope
 
 
 def _compiled(steps):
@@ -57,7 +57,7 @@ def test_scopes_name_the_stage_that_launched_each_kernel():
 
 
 def test_the_step_names_its_stages_and_updates():
-    import arl_jax.trainer  # noqa: F401  (defining the step's functions records their scopes)
+    import arl_jax.algorithm.trainer  # noqa: F401  (defining the step's functions records their scopes)
     from arl_jax import scopes
 
     assert {"choose_actions", "step_env", "update_learners", "sample_batch", "rnd_update"} <= scopes.NAMES

@@ -7,11 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
 from arl_jax import evaluate, labels
-from arl_jax.sac import Transition
-from arl_jax.trainer import Trainer
+from arl_jax.algorithm import buffer as buffer_lib
+from arl_jax.algorithm.trainer import Trainer
+from arl_jax.learners.sac import Transition
 
 
 def _write(state, transitions):

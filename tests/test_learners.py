@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from arl_jax.config import DiscriminatorConfig, RNDConfig, SACConfig
-from arl_jax.discriminator import Discriminator
-from arl_jax.rnd import RND, BonusMoments
-from arl_jax.sac import SAC, Transition
+from arl_jax.learners.discriminator import Discriminator
+from arl_jax.learners.rnd import RND, BonusMoments
+from arl_jax.learners.sac import SAC, Transition
 
 
 def test_sac_learns_a_contextual_bandit():

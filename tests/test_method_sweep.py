@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from arl_jax import config as config_lib
-from arl_jax.curriculum import Group, Methods, group_labels, program_groups
-from arl_jax.trainer import Trainer
+from arl_jax.algorithm.curriculum import Group, Methods, group_labels, program_groups
+from arl_jax.algorithm.trainer import Trainer
 
 # LNT (plain reset critic, early abort, home reward, manual reset after a reset phase), oracle_rl
 # (no reset phase, resets to valid states) and ours (C's band): every answer a rule gives differs.

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from stepping import T_FORWARD, T_RESET, make, run_steps
 
-from arl_jax.curriculum import RULES, Rule
-from arl_jax.trainer import RESET
+from arl_jax.algorithm.curriculum import RULES, Rule
+from arl_jax.algorithm.trainer import RESET
 
 
 @dataclasses.dataclass(frozen=True)

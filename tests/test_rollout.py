@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from arl_jax.rollout import rollout_first_success, soft_return, soft_return_horizon, trial_outcome
+from arl_jax.algorithm.rollout import rollout_first_success, soft_return, soft_return_horizon, trial_outcome
 
 
 def _goal_and_far_states(env):
@@ -55,7 +55,7 @@ def test_trial_outcome_judges_the_last_state_only():
 
 
 def test_by_distance_averages_each_bin_and_leaves_empty_bins_nan():
-    from arl_jax.rollout import by_distance
+    from arl_jax.algorithm.rollout import by_distance
 
     distance = jnp.asarray([0.2, 0.9, 1.5, 9.0, 3.99])
     out = by_distance(

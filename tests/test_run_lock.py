@@ -10,7 +10,7 @@ import sys
 import time
 
 from arl_jax import plot, train
-from arl_jax.run_dir import RunDirectory
+from arl_jax.run.run_dir import RunDirectory
 
 TINY = ["--config", "tiny", "--no-progress"]
 HANG = 900  # seconds: a bound against a hung process, not a timing

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from stepping import metric_rows
 
-from arl_jax import sharding, train
+from arl_jax import train
+from arl_jax.algorithm import sharding
 
 TINY = ["--config", "tiny", "--seeds", "4", "--no-progress"]
 
@@ -53,7 +54,8 @@ def test_four_devices_equal_one_and_resume_on_one(tmp_path):
     script = textwrap.dedent(
         f"""
         import jax, socket
-        from arl_jax import sharding, train
+        from arl_jax.algorithm import sharding
+        from arl_jax import train
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0)); port = s.getsockname()[1]
         assert sharding.initialize_distributed(f"127.0.0.1:{{port}}", 1, 0)

@@ -9,7 +9,8 @@ import time
 
 import pytest
 
-from arl_jax import plot, runner, train
+from arl_jax import plot, train
+from arl_jax.run import runner
 
 TINY = ["--config", "tiny", "--no-progress"]
 
@@ -166,7 +167,7 @@ def test_a_full_disk_at_a_save_is_one_line_keeps_the_older_checkpoint_and_resume
     import collections
     import shutil
 
-    from arl_jax import checkpoint
+    from arl_jax.run import checkpoint
 
     real = shutil.disk_usage
     saves = []

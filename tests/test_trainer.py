@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from stepping import T_FORWARD, T_RESET, make, run_steps
 
-from arl_jax import buffer as buffer_lib
 from arl_jax import config as config_lib
-from arl_jax.trainer import FORWARD, RESET, Trainer
+from arl_jax.algorithm import buffer as buffer_lib
+from arl_jax.algorithm.trainer import FORWARD, RESET, Trainer
 
 
 def with_constant_disc(state, logit):
@@ -127,7 +127,7 @@ def test_a_seed_alone_equals_the_same_seed_in_a_batch_of_ten(tiny_cfg):
 
 
 def test_a_state_that_cannot_fit_is_refused_naming_what_does_not_fit(monkeypatch):
-    from arl_jax import host
+    from arl_jax.run import host
 
     monkeypatch.setattr(host, "available_memory", lambda device: 16 * 2**30)
     device = jax.devices()[0]
@@ -206,6 +206,15 @@ def test_bfloat16_compute_keeps_float32_state_that_keeps_float32_state():
     assert max(float(d) for d in jax.tree.leaves(diff)) > 1e-6
 
 
-def test_an_older_runs_config_with_retired_keys_still_loads():
-    saved = {**config_lib.to_dict(config_lib.Config()), "stack_learners": True}
-    assert config_lib.from_dict(saved) == config_lib.Config()
+def test_an_older_runs_config_with_retired_keys_still_loads(tmp_path):
+    import json
+
+    from arl_jax.run.saved import saved_run
+
+    meta = {
+        "config": {**config_lib.to_dict(config_lib.Config()), "stack_learners": True},
+        "env": {"layout": 1},
+    }
+    meta["derived"] = {"buffer_capacity": 1_000_000}
+    (tmp_path / "config.json").write_text(json.dumps(meta))
+    assert saved_run(tmp_path)[0] == config_lib.Config()

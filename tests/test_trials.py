@@ -10,7 +10,7 @@ from stepping import T_FORWARD, make, run_steps
 from test_trainer import with_constant_disc
 
 from arl_jax import config as config_lib
-from arl_jax.trainer import RESET, Trainer
+from arl_jax.algorithm.trainer import RESET, Trainer
 from envs import EnvState
 from envs.maze2d import Maze2d
 

@@ -6,6 +6,22 @@ the named steps below in the algorithm's order; :meth:`Trainer.chunk` scans it
 and is vmapped over seeds and jitted once. Each step is a named scope
 (``scopes.step_scope``), so the compiled program says which step launched each
 kernel (``host.kernels_by_scope``).
+
+Algorithm 1's lines, and where each is done (the README has the same table):
+
+| line | what | where |
+| --- | --- | --- |
+| 1-4 | initialise pi_r, pi_f, D_r, D_f, f, f_hat, C | :meth:`Trainer.init` |
+| 7 | a ~ pi_r(s), and a ~ pi_f(s): one of the two acts | :meth:`Trainer.choose_actions` |
+| 8-10 | lambda1 <= C(s, a) <= lambda2: hand over | :meth:`Trainer.decide_phase` (``Rule.hand_over``) |
+| 11, 19 | the env step | :meth:`Trainer.step_env` |
+| 12 | the RND reward of s' | :meth:`Trainer.write_buffers` (``RND.reward``) |
+| 13, 20 | add the transition to D_r or D_f | :meth:`Trainer.write_buffers` |
+| 14-15 | sample B_r, update pi_r and f_hat | :meth:`Trainer.update_learners` |
+| 21-22 | sample B_f, update pi_f | :meth:`Trainer.update_learners` |
+| 23 | relabel the trial's c_1..T-1 with c_T | :meth:`Trainer.end_trial` (``buffer.relabel``) |
+| 24 | update C | :meth:`Trainer.update_learners` (``Discriminator.update``) |
+| 26-28 | s_T not in G: manual reset | :meth:`Trainer.apply_resets`, ``Rule.manual_reset_after_trial`` |
 """
 
 from __future__ import annotations
@@ -17,15 +33,24 @@ import jax.numpy as jnp
 from flax import struct
 
 import envs
-from arl_jax import buffer as buffer_lib
+from arl_jax.algorithm import buffer as buffer_lib
+from arl_jax.algorithm.curriculum import (
+    FORWARD,
+    RESET,
+    Curriculum,
+    Group,
+    Limits,
+    Methods,
+    Signals,
+    program_groups,
+)
+from arl_jax.algorithm.rollout import by_distance, evaluate_policy_episodes, soft_return, soft_return_horizon
+from arl_jax.algorithm.sharding import seed_sharding
 from arl_jax.config import Config, buffer_capacity, concrete_dtype, derived, with_buffer_capacity
-from arl_jax.curriculum import FORWARD, RESET, Curriculum, Group, Limits, Methods, Signals, program_groups
-from arl_jax.discriminator import Discriminator, DiscriminatorState
-from arl_jax.rnd import RND, RNDState
-from arl_jax.rollout import by_distance, evaluate_policy_episodes, soft_return, soft_return_horizon
-from arl_jax.sac import SAC, SACHyper, SACState, Transition
+from arl_jax.learners.discriminator import Discriminator, DiscriminatorState
+from arl_jax.learners.rnd import RND, RNDState
+from arl_jax.learners.sac import SAC, SACHyper, SACState, Transition
 from arl_jax.scopes import step_scope
-from arl_jax.sharding import seed_sharding
 from arl_jax.trees import select_tree
 
 __all__ = ["FORWARD", "RESET", "Counters", "TrainState", "Trainer"]

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from arl_jax import metrics_file
 from arl_jax.config import ConfigError
-from arl_jax.paths import unwritable_folder
+from arl_jax.run import metrics_file
+from arl_jax.run.paths import unwritable_folder
 
 
 class RunDirectory:

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from arl_jax.sac import Transition
+from arl_jax.learners.sac import Transition
 from arl_jax.scopes import step_scope
 
 UNLABELLED = -1.0

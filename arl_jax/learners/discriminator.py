@@ -8,7 +8,7 @@ import optax
 from flax import struct
 
 from arl_jax.config import DiscriminatorConfig
-from arl_jax.networks import StateActionScore
+from arl_jax.learners.networks import StateActionScore
 from arl_jax.scopes import step_scope
 
 

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from arl_jax import metrics_file, sharding
+from arl_jax.algorithm import sharding
+from arl_jax.run import metrics_file
 
 
 def _clean(value):

@@ -10,7 +10,7 @@ import optax
 from flax import struct
 
 from arl_jax.config import SACConfig
-from arl_jax.networks import Actor, TwinCritic, sample_tanh_gaussian
+from arl_jax.learners.networks import Actor, TwinCritic, sample_tanh_gaussian
 from arl_jax.scopes import step_scope
 
 

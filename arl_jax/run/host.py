@@ -19,7 +19,7 @@ from arl_jax import __version__
 from arl_jax.config import ConfigError
 
 if TYPE_CHECKING:
-    from arl_jax.trainer import Trainer
+    from arl_jax.algorithm.trainer import Trainer
 
 
 def versions() -> dict[str, str]:

@@ -8,7 +8,7 @@ import optax
 from flax import struct
 
 from arl_jax.config import RNDConfig
-from arl_jax.networks import MLP
+from arl_jax.learners.networks import MLP
 from arl_jax.scopes import step_scope
 from arl_jax.trees import select_tree
 

@@ -21,14 +21,14 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from arl_jax import checkpoint as checkpoint_lib
-from arl_jax import sharding
+from arl_jax.algorithm import sharding
+from arl_jax.algorithm.curriculum import group_labels
+from arl_jax.algorithm.trainer import Trainer, trainer_for
 from arl_jax.config import Config, ConfigError, to_dict
-from arl_jax.curriculum import group_labels
-from arl_jax.host import check_memory, reduce_chunk, versions
-from arl_jax.metric_log import MetricLog, TensorBoard, seed_rows
-from arl_jax.run_dir import RunDirectory
-from arl_jax.trainer import Trainer, trainer_for
+from arl_jax.run import checkpoint as checkpoint_lib
+from arl_jax.run.host import check_memory, reduce_chunk, versions
+from arl_jax.run.metric_log import MetricLog, TensorBoard, seed_rows
+from arl_jax.run.run_dir import RunDirectory
 
 EVAL_KEY_TAG = 0x5EED  # separates evaluation keys from training keys
 

@@ -1,0 +1,74 @@
+"""A saved run's config.json: read back (with what older runs recorded differently), rebuilt as a
+Config, and compared with the config a resume asks for."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from arl_jax.config import Config, ConfigError, from_dict, get_key, with_buffer_capacity
+
+# Keys an older run's config.json may hold that no longer exist: speed options that never changed
+# what was learned (stack_learners: the learners' stacked pass, slower on the card than the plain
+# updates and removed; benchmarks/RESULTS.md).
+RETIRED_KEYS = ("stack_learners",)
+
+
+# On 2026-12-18 the point-mass mazes took Table II's scale under the paper's names; the layouts runs
+# had used until then went on as these envs. A run written before has no layout in its meta's env.
+RENAMED_ENVS = {
+    "maze2d_1way": "maze2d_1way_long",
+    "maze2d_2way": "maze2d_2way_long",
+    "maze2d_4way": "maze2d_4way_long",
+}
+
+
+# What a saved train state's shapes depend on: a resume may not change these.
+SHAPE_KEYS = (
+    "env",
+    "seeds",
+    "first_seed",
+    "curriculum.sweep_lambda1",
+    "curriculum.sweep_lambda2",
+    "forward.hidden_sizes",
+    "reset.hidden_sizes",
+    "rnd.hidden_sizes",
+    "rnd.embedding_size",
+    "disc.hidden_sizes",
+    "method",
+    "sweep_method",
+)
+
+
+def read_meta(run_dir: Path) -> dict:
+    """A run directory's config.json, with a run from before the maze resize (no layout recorded)
+    pointed at the env it actually trained on. ConfigError if it is no run."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise ConfigError(f"{run_dir} is not a run directory (no config.json)")
+    try:
+        meta = json.loads(path.read_text())
+        meta["config"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise ConfigError(f"{path} is damaged ({e}); restore it, or train in a new --out") from None
+    env = meta["config"].get("env", Config.env)
+    if env in RENAMED_ENVS and "layout" not in meta.get("env", {}):
+        meta["config"] = {**meta["config"], "env": RENAMED_ENVS[env]}
+    return meta
+
+
+def saved_run(run_dir: Path) -> tuple[Config, Config]:
+    """A run directory's saved config, and the same with ``buffer.capacity`` pinned to the buffers
+    it allocated (so restoring with more steps never grows them). ConfigError if it is no run."""
+    meta = read_meta(run_dir)
+    saved = from_dict({k: v for k, v in meta["config"].items() if k not in RETIRED_KEYS})
+    return saved, with_buffer_capacity(saved, meta["derived"]["buffer_capacity"])
+
+
+def shape_differences(old: Config, new: Config) -> list[str]:
+    """What differs between two configs in ways a saved train state cannot follow."""
+    return [
+        f"{k}: {get_key(old, k)!r} -> {get_key(new, k)!r}"
+        for k in SHAPE_KEYS
+        if get_key(old, k) != get_key(new, k)
+    ]
