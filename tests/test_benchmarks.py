@@ -112,3 +112,21 @@ def test_the_ant_gait_search_finds_a_gait_that_walks(capsys):
     # Some gait of 32 moves the upright ant at a walking pace, and the maze's routes are metres long.
     assert 0.1 < row["gait_speed_m_per_s"] < 5.0 and 5.0 < row["mean_route_m"] < 20.0
     assert row["scale_as"] == pytest.approx(row["mean_route_m"] / (row["gait_speed_m_per_s"] * 0.05))
+
+
+def test_every_figure_the_curriculum_results_state_is_recomputed_from_their_metrics(tmp_path):
+    import json
+    import shutil
+
+    import check_results
+
+    folder = Path(__file__).resolve().parents[1] / "results" / "h200_2026-12-21_curriculum"
+    assert check_results.check(folder) == []
+    # A figure the metrics do not give is named.
+    claims = json.loads((folder / "claims.json").read_text())
+    claims[0] = {**claims[0], "value": 0.5}
+    copy = tmp_path / "copy"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("curriculum_grid", "plots"))
+    (copy / "claims.json").write_text(json.dumps(claims))
+    wrong = check_results.check(copy)
+    assert len(wrong) == 1 and "the README says 0.5, the metrics give 0.77" in wrong[0], wrong
