@@ -67,9 +67,8 @@ class RNDConfig:
     """Adam learning rate of the predictor."""
     reward_scale: str = "recent"
     """The reset reward is the prediction error divided by the standard deviation of the errors of
-    the last std_window reset steps (recent), of every reset step so far (all_time: falls ~1e4x
-    below SAC's entropy term within 400k steps at the paper's sizes, so the reset policy stops
-    exploring), or the error as it is (raw: the paper's formula; as small at those sizes)."""
+    the last std_window reset steps (recent), of every reset step so far (all_time), or the error
+    as it is (raw: the paper's formula). Why recent: docs/paper.md."""
     std_window: int = 1_000
     """Reset steps the recent standard deviation averages over (an exponential window)."""
 
@@ -191,9 +190,8 @@ class Config:
     """Env steps per compiled lax.scan call; must divide eval_every."""
     scan_unroll: int = 1
     """Steps per iteration of the chunk's loop (``lax.scan``'s ``unroll``): a speed option, same
-    algorithm. On an H100 at 10 seeds (maze2d_1way, deviceless count) 2 takes 167 kernels a step
-    and 4 takes 160, against 169, for a longer compile (the tiny config's: +35% CPU at 4); the
-    float results differ in the last bits (XLA fuses across steps). Not yet timed on a card."""
+    algorithm (floats differ in the last bits: XLA fuses across steps), a longer compile. Its
+    measured effect: benchmarks/RESULTS.md."""
     chunk_auto: bool = True
     """On a CPU, shorten chunk_steps where a chunk would take over ~6 s (estimated from the step's
     FLOPs before compiling), so that progress shows and a stop comes within seconds."""

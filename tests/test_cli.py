@@ -133,7 +133,7 @@ def test_ctrl_c_says_what_it_does_and_stops_in_seconds_and_saves_are_bounded_in_
         time.sleep(0.02)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and time.time() - sent < 20 and "Traceback" not in err
-    said = ("stopping after the chunk in flight (about", "a checkpoint is being written; the run stops")
+    said = ("stopping after the chunk in flight (", "a checkpoint is being written; the run stops")
     assert any(s in err for s in said)
     assert "quitting now; the newest checkpoint is step" in err or "checkpoint saved" in err
     assert not list((run / "checkpoints").glob("*tmp*"))

@@ -55,6 +55,17 @@ def test_a_second_run_or_resume_is_refused_while_the_first_runs_and_plot_reads_i
     assert train.main(["--resume", str(run), "--steps", "200", "--no-progress"]) == 2
     assert "has done 600 steps; --steps 200 is fewer: give at least 600" in capsys.readouterr().err
     assert (run / "config.json").read_text() == before
+    # A damaged complete row is one line naming the file and line; the run stays as it was.
+    lines = (run / "metrics.jsonl").read_text().splitlines()
+    lines[2] = '{"step": 200, damaged}'
+    (run / "metrics.jsonl").write_text("\n".join(lines) + "\n")
+    assert train.main(["--resume", str(run), "--steps", "800", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert (
+        err
+        == f"error: {run / 'metrics.jsonl'}: line 3 is not a JSON row (damaged); remove or repair that line"
+    )
+    assert (run / "config.json").read_text() == before
 
 
 def test_a_run_killed_with_sigkill_can_be_resumed_at_once(tmp_path, capsys):

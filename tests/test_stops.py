@@ -193,3 +193,19 @@ def test_a_full_disk_at_a_save_is_one_line_keeps_the_older_checkpoint_and_resume
     monkeypatch.setattr(checkpoint.shutil, "disk_usage", real)
     assert train.main(["--resume", str(run), "--no-progress"]) == 0
     assert "resuming from the checkpoint at step 200 of 400" in capsys.readouterr().err
+
+
+def test_a_full_disk_while_a_metric_row_is_written_is_one_line_with_the_disk_full_code(
+    tmp_path, monkeypatch, capsys
+):
+    import errno
+
+    from arl_jax.run import metrics_file
+
+    def full(path, rows):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(metrics_file, "append_rows", full)
+    assert train.main([*TINY, "--out", str(tmp_path / "run")]) == train.DISK_FULL
+    err = [line for line in capsys.readouterr().err.splitlines() if "warp" not in line]
+    assert len(err) == 1 and "metrics.jsonl: no space left on the disk" in err[0], err

@@ -535,7 +535,11 @@ class Trainer:
         """Both SAC updates' results: with stacked roles, one update of the role that acted (picked
         per seed) serves both, for half the work."""
         if self.stack_roles:
-            result = self.forward_sac.update(
+            # Both roles' SACs have the same sizes and Adam settings here, so one SAC (the forward
+            # role's object, whose methods take the state and hyperparameters as arguments) updates
+            # whichever role acted; update_learners keeps the result for that role only.
+            acting_role_sac = self.forward_sac
+            result = acting_role_sac.update(
                 *self._acting_role(state, keys, forward_now, forward_batch, reset_batch)
             )
             return result, result

@@ -20,8 +20,18 @@ def _uncreatable(what: str, parent: Path) -> str | None:
     if not base.is_dir():
         return f"cannot write {what}: {base} is a file, not a folder"
     if not os.access(base, os.W_OK | os.X_OK):
-        return f"cannot write {what}: {base} is not writable (permission denied)"
+        return f"cannot write {what}: {base} is {_why_not_writable(base)}"
     return None
+
+
+def _why_not_writable(path: Path) -> str:
+    """ "on a read-only filesystem" or "not writable (permission denied)"."""
+    try:
+        if os.statvfs(path).f_flag & os.ST_RDONLY:
+            return "on a read-only filesystem"
+    except OSError:
+        pass
+    return "not writable (permission denied)"
 
 
 def unwritable_folder(folder: str | Path) -> str | None:
@@ -38,5 +48,5 @@ def unwritable_file(path: str | Path) -> str | None:
     if path.is_dir():
         return f"cannot write {path}: it is a folder"
     if path.exists():
-        return None if os.access(path, os.W_OK) else f"cannot write {path}: permission denied"
+        return None if os.access(path, os.W_OK) else f"cannot write {path}: it is {_why_not_writable(path)}"
     return _uncreatable(str(path), path.parent)

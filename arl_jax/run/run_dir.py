@@ -120,12 +120,24 @@ class RunDirectory:
         if not (self.metrics.exists() and self.metrics.stat().st_size):
             return
         lines, _ = metrics_file.read_lines(self.metrics)
-        if not self.has_checkpoint() and all(json.loads(line)["step"] == 0 for line in lines):
+        if not self.has_checkpoint() and all(row["step"] == 0 for row in self._rows(lines)):
             self.metrics.unlink()
             return
         raise ConfigError(
             f"{self.path} already holds a run (metrics.jsonl); choose another --out or --resume it"
         )
+
+    def _rows(self, lines: list[str]) -> list[dict]:
+        """The metric rows of ``lines``; ConfigError naming the file and line if one is damaged."""
+        rows = []
+        for number, line in enumerate(lines, 1):
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                raise ConfigError(
+                    f"{self.metrics}: line {number} is not a JSON row (damaged); remove or repair that line"
+                ) from None
+        return rows
 
     def write_meta(self, meta: dict, grid: dict) -> None:
         """config.json, and the probe grid the curriculum figures are drawn on."""
@@ -150,8 +162,8 @@ class RunDirectory:
             )
         kept = [
             line
-            for line in lines
-            if (row := json.loads(line))["step"] <= after_step and not row.get("stopped")
+            for line, row in zip(lines, self._rows(lines), strict=True)
+            if row["step"] <= after_step and not row.get("stopped")
         ]
         self.metrics.write_text("".join(line + "\n" for line in kept))
         return len(lines) - len(kept)

@@ -83,11 +83,12 @@ class StopRequest:
                 file=sys.stderr,
             )
             return
-        left = (
-            "the first: it compiles, then runs"
-            if self.chunk_seconds is None
-            else f"about {self.chunk_seconds:.0f} s"
-        )
+        if self.chunk_seconds is None:
+            left = "the first chunk's time is not known yet: it compiled, then ran"
+        elif self.chunk_seconds < 1:
+            left = "under a second"
+        else:
+            left = f"about {self.chunk_seconds:.0f} s"
         print(
             f"{name}: stopping after the chunk in flight ({left}); then a checkpoint is saved and the "
             "step evaluated. Ctrl-C again quits at once",
@@ -406,8 +407,10 @@ class Run:
                 chunk_start = time.time()
                 self.state, reduced = self.programs.chunk(self.state)
                 wait_for(reduced)
-                self.stop.chunk_seconds = time.time() - chunk_start
-                postfix["sps"] = f"{cfg.chunk_steps * n / self.stop.chunk_seconds:,.0f}"  # of this chunk
+                seconds = time.time() - chunk_start
+                if not first_chunk:  # the first one's time is mostly its compile
+                    self.stop.chunk_seconds = seconds
+                postfix["sps"] = f"{cfg.chunk_steps * n / seconds:,.0f}"  # of this chunk
                 bar.set_postfix(postfix)
                 self.log.add(reduced)
                 self.step += cfg.chunk_steps
