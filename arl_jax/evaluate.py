@@ -183,14 +183,14 @@ def _print_table(trainer: Trainer, state, pick, step: int, episodes: int, seed: 
     print(f"{trainer.cfg.env} {names}, checkpoint step {step:,}, {episodes} episodes per seed")
     column = f" {'method':<10}" if several else ""
     print(
-        f"{'seed':>5}{column} {'AS uniform':>11} {'SR uniform':>11} {'AS initial':>11} {'SR initial':>11}"
+        f"{'seed':>5}{column} {'AS uniform':>15} {'SR uniform':>15} {'AS initial':>15} {'SR initial':>15}"
         f" {'forward Q':>15} {'Q bias':>15}"
     )
     for i, index in enumerate(pick):
         method = f" {methods[i]:<10}" if several else ""
         print(
-            f"{index:>5}{method} {valid['avg_steps'][i]:>11.1f} {valid['success_rate'][i]:>11.2f} "
-            f"{initial['avg_steps'][i]:>11.1f} {initial['success_rate'][i]:>11.2f} "
+            f"{index:>5}{method} {valid['avg_steps'][i]:>15.1f} {valid['success_rate'][i]:>15.2f} "
+            f"{initial['avg_steps'][i]:>15.1f} {initial['success_rate'][i]:>15.2f} "
             f"{q[i]:>15.1f} {bias[i]:>+15.1f}"
         )
 
@@ -201,8 +201,8 @@ def _print_table(trainer: Trainer, state, pick, step: int, episodes: int, seed: 
         rows = np.asarray([m == name for m in methods])
         label = f" {name:<10}" if several else ""
         print(
-            f"{'mean':>5}{label} {ms(valid['avg_steps'][rows]):>11} {ms(valid['success_rate'][rows]):>11} "
-            f"{ms(initial['avg_steps'][rows]):>11} {ms(initial['success_rate'][rows]):>11} "
+            f"{'mean':>5}{label} {ms(valid['avg_steps'][rows]):>15} {ms(valid['success_rate'][rows]):>15} "
+            f"{ms(initial['avg_steps'][rows]):>15} {ms(initial['success_rate'][rows]):>15} "
             f"{ms(q[rows]):>15} {ms(bias[rows]):>15}"
         )
 
@@ -278,8 +278,10 @@ def _heatmap(trainer, state, path: Path, step: int, seeds: np.ndarray) -> None:
         ax.set_aspect("equal")
     ax.set_xlabel(str(grid.get("x_label", "x (m)")))
     ax.set_ylabel(str(grid.get("y_label", "y (m)")))
-    which = f"seed {seeds[0]}" if len(seeds) == 1 else f"mean over seeds {', '.join(map(str, seeds))}"
-    ax.set_title(f"{trainer.cfg.env}: C(s, a), a ~ pi_r, step {step:,}, {which}", fontsize=9)
+    which = (
+        f"seed {seeds[0]}" if len(seeds) == 1 else f"mean over {len(seeds)} seeds ({seeds[0]}-{seeds[-1]})"
+    )
+    ax.set_title(f"{trainer.cfg.env}: C(s, a), a ~ pi_r, step {step:,}\n{which}", fontsize=9)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -198,7 +198,7 @@ def _plot_panels(runs, panels: list[tuple[str, str, str]], columns: int) -> tupl
         ax.set_visible(False)  # the last row's spare panels
     axes[0].legend(loc="best", fontsize=8)
     fig.suptitle(f"{', '.join(envs)}: mean and std over {'/'.join(map(str, seeds))} seeds")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.97))  # room for the title above the top row
     return fig, axes
 
 
