@@ -278,9 +278,8 @@ def _heatmap(trainer, state, path: Path, step: int, seeds: np.ndarray) -> None:
         ax.set_aspect("equal")
     ax.set_xlabel(str(grid.get("x_label", "x (m)")))
     ax.set_ylabel(str(grid.get("y_label", "y (m)")))
-    which = (
-        f"seed {seeds[0]}" if len(seeds) == 1 else f"mean over {len(seeds)} seeds ({seeds[0]}-{seeds[-1]})"
-    )
+    listed = ", ".join(map(str, seeds)) if len(seeds) <= 4 else f"{seeds[0]}, ..., {seeds[-1]}"
+    which = f"seed {seeds[0]}" if len(seeds) == 1 else f"mean over {len(seeds)} seeds ({listed})"
     ax.set_title(f"{trainer.cfg.env}: C(s, a), a ~ pi_r, step {step:,}\n{which}", fontsize=9)
     fig.savefig(path, dpi=110)
     plt.close(fig)
