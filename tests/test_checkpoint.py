@@ -204,9 +204,13 @@ def test_a_full_disk_during_a_save_is_one_line_and_keeps_the_last_checkpoint(tmp
 
     monkeypatch.setattr(ocp.CheckpointManager, "save", save_then_fill_the_disk)
     run = tmp_path / "run"
-    assert train.main([*TINY, "--out", str(run)]) == 2
+    assert train.main([*TINY, "--out", str(run)]) == train.DISK_FULL
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "step 400" in err and "No space left on device" in err
+    assert err.count("\n") == 1 and "the disk filled up while the checkpoint at step 400 was written" in err
+    assert (
+        "kept: the checkpoint at step 200 and the metrics so far; free space, then continue "
+        f"with --resume {run}" in err
+    )
     assert checkpoint_lib.manager(run, keep=3).latest_step() == 200
     assert not list((run / "checkpoints").glob("*tmp*"))
 
