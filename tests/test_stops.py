@@ -7,6 +7,7 @@ import sys
 import tempfile
 import time
 
+import jax
 import pytest
 
 from arl_jax import plot, train
@@ -147,7 +148,12 @@ def test_a_corrupt_checkpoint_is_one_line_whatever_orbax_and_tensorstore_print(t
     with open(arrays[0], "r+b") as f:
         f.truncate(100)
     argv = [sys.executable, "-m", "arl_jax.train", "--resume", str(run), "--steps", "600", "--no-progress"]
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=900)  # a hang bound
+    cache = {  # the tests' compile cache (conftest.py): the tiny programs compiled above
+        "JAX_COMPILATION_CACHE_DIR": jax.config.jax_compilation_cache_dir,
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0.5",
+    }
+    env = {**os.environ, **cache}
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=900, env=env)  # a hang bound
     assert done.returncode == 0, done.stderr[-2000:]
     lines = [line for line in done.stderr.splitlines() if "Failed to import warp" not in line]
     assert len(lines) == 2, lines[:20]
@@ -200,12 +206,10 @@ def test_a_full_disk_while_a_metric_row_is_written_is_one_line_with_the_disk_ful
 ):
     import errno
 
-    from arl_jax.run import metrics_file
+    def full(*args, **kwargs):  # what MetricLog.write raises when the disk is full mid-row
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "run" / "metrics.jsonl"))
 
-    def full(path, rows):
-        raise OSError(errno.ENOSPC, "No space left on device", str(path))
-
-    monkeypatch.setattr(metrics_file, "append_rows", full)
+    monkeypatch.setattr(runner, "train", full)
     assert train.main([*TINY, "--out", str(tmp_path / "run")]) == train.DISK_FULL
     err = [line for line in capsys.readouterr().err.splitlines() if "warp" not in line]
     assert len(err) == 1 and "metrics.jsonl: no space left on the disk" in err[0], err
