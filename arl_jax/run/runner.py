@@ -126,7 +126,7 @@ def wait_for(tree) -> None:
 def restart_rate(bar: tqdm, step: int) -> None:
     """Measure the bar's rate and ETA from now on: the steps so far include the first chunk's
     compile (a minute at the paper's sizes), which made the first ETA hours too long."""
-    bar.reset(total=bar.total)
+    bar.reset(total=bar.total)  # also clears the smoothed rate
     bar.n = bar.last_print_n = bar.initial = step
     bar.refresh()
 
@@ -403,6 +403,9 @@ class Run:
                 bar.close()
                 self._stopped_before_training()
             self.stop.training = first_chunk = True
+            # A resumed process compiles the evaluation at its first log step (a new run did so at
+            # step 0, before training): time the ETA from after it too, not from a compile.
+            first_log_compiles = self.resume
             while self.step < cfg.steps and not self.stop.requested:
                 chunk_start = time.time()
                 self.state, reduced = self.programs.chunk(self.state)
@@ -421,6 +424,9 @@ class Run:
                 logged = self.step % cfg.eval_every == 0 or self.step == cfg.steps
                 if logged:
                     postfix.update(self.log_step())
+                    if first_log_compiles:
+                        restart_rate(bar, self.step)
+                        first_log_compiles = False
                     bar.set_postfix(postfix)
                 if self._due(logged):
                     self.save_checkpoint()
