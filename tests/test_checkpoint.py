@@ -198,7 +198,9 @@ def test_a_full_disk_during_a_save_is_one_line_and_keeps_the_last_checkpoint(tmp
     def save_then_fill_the_disk(self, step, *args, **kwargs):
         calls.append(step)
         if len(calls) > 1:
-            (Path(self.directory) / f"{step}.orbax-checkpoint-tmp-99").mkdir()  # what Orbax had begun
+            (
+                Path(self.directory) / f"{step}.orbax-checkpoint-tmp"
+            ).mkdir()  # what Orbax had begun (its real name)
             raise OSError(errno.ENOSPC, "No space left on device")
         return original(self, step, *args, **kwargs)
 
@@ -259,3 +261,17 @@ def test_buffers_saved_before_their_step_and_decisive_columns_resume_with_them(t
         np.testing.assert_array_equal(getattr(got, column), getattr(state.forward_buffer, column))
     np.testing.assert_array_equal(got.step, 0)
     np.testing.assert_array_equal(got.decisive, 0)
+
+
+def test_what_evaluate_cannot_read_is_one_line_and_a_failed_first_save_says_nothing_is_kept(tmp_path, capsys):
+    run = tmp_path / "run"
+    (run / "checkpoints" / "200.corrupt").mkdir(parents=True)  # a folder a resume set aside
+    (run / "config.json").write_text("{damaged")
+    assert evaluate.main([str(run / "checkpoints" / "200.corrupt")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not a checkpoint of a step" in err[0], err
+    assert evaluate.main([str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "config.json is damaged" in err[0], err
+    kept = checkpoint_lib._what_is_kept(checkpoint_lib.manager(tmp_path / "empty", keep=3), 200)
+    assert kept.startswith("no earlier checkpoint exists")

@@ -213,3 +213,17 @@ def test_a_full_disk_while_a_metric_row_is_written_is_one_line_with_the_disk_ful
     assert train.main([*TINY, "--out", str(tmp_path / "run")]) == train.DISK_FULL
     err = [line for line in capsys.readouterr().err.splitlines() if "warp" not in line]
     assert len(err) == 1 and "metrics.jsonl: no space left on the disk" in err[0], err
+
+
+def test_the_eta_is_timed_from_after_the_compiles_a_new_or_resumed_run_makes(tmp_path, monkeypatch):
+    """The bar's rate restarts after the first chunk (its compile); a resumed run's also after its
+    first evaluation, which that process compiles (a new run's compiled at step 0, before training)."""
+    restarts = []
+    real = runner.restart_rate
+    monkeypatch.setattr(runner, "restart_rate", lambda bar, step: (restarts.append(step), real(bar, step)))
+    run = tmp_path / "run"
+    assert train.main([*TINY, "--out", str(run), "--steps", "400"]) == 0
+    assert restarts == [100]  # chunks of 100 steps
+    restarts.clear()
+    assert train.main(["--resume", str(run), "--steps", "600", "--no-progress"]) == 0
+    assert restarts == [500, 600]  # after the first chunk, and after the evaluation at 600
