@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import collections
 import csv
-import json
 import sys
 import warnings
 from pathlib import Path
@@ -40,7 +39,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from arl_jax.run.metrics_file import read_lines  # noqa: E402
+from arl_jax.run.metrics_file import parse_rows, read_lines  # noqa: E402
 from arl_jax.run.paths import unwritable_folder  # noqa: E402
 from arl_jax.run.run_dir import RunDirectory  # noqa: E402
 from arl_jax.run.saved import read_meta  # noqa: E402
@@ -91,12 +90,10 @@ def load_run(run_dir: Path) -> tuple[dict, list[dict]]:
         raise RunError(f"{run_dir}: cannot read its config.json or metrics ({e})") from None
     if torn:
         print(f"warning: {metrics_path}: skipped a torn last line (cut off mid-write)", file=sys.stderr)
-    rows = []
-    for number, line in enumerate(lines, 1):
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            raise RunError(f"{metrics_path}: line {number} is not a JSON row (damaged file)") from None
+    try:
+        rows = parse_rows(metrics_path, lines)
+    except ValueError as e:
+        raise RunError(str(e)) from None
     if not rows:
         raise RunError(f"{metrics_path} has no rows yet")
     return meta, rows

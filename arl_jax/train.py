@@ -111,10 +111,11 @@ def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict)
     """The saved run's config with the new overrides; refused if they change the state's shapes."""
     from arl_jax.run.run_dir import RunDirectory
 
-    RunDirectory(run_dir).refuse_if_running()
+    directory = RunDirectory(run_dir)
+    directory.refuse_if_running()
     saved, pinned = saved_lib.saved_run(run_dir)
     cfg = config_lib.load(config_file, overrides, base=saved, **flags)
-    done = max((int(p.name) for p in (run_dir / "checkpoints").glob("[0-9]*") if p.name.isdigit()), default=0)
+    done = max(directory.checkpoint_steps(), default=0)
     if cfg.steps < done:  # checked before anything is written (a resume rewrites config.json)
         raise config_lib.ConfigError(
             f"{run_dir} has done {done:,} steps; --steps {cfg.steps:,} is fewer: give at least {done:,}"

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from arl_jax.run.metrics_file import read_lines
+from arl_jax.run.metrics_file import parse_rows, read_lines
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
@@ -28,7 +28,7 @@ def run_rows(folder: Path, run: str) -> list[dict]:
     for base in (folder / run, RESULTS / run):
         for name in ("metrics.jsonl", "metrics.jsonl.gz"):
             if (base / name).is_file():
-                return [json.loads(line) for line in read_lines(base / name)[0]]
+                return parse_rows(base / name, read_lines(base / name)[0])
     raise FileNotFoundError(f"{run}: no metrics.jsonl(.gz) under {folder} or {RESULTS}")
 
 

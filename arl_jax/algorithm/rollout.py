@@ -82,7 +82,7 @@ def evaluate_policy_episodes(
             "success_steps": jnp.sum(jnp.where(won, mine, 0))
             / jnp.where(jnp.any(won), jnp.sum(won), jnp.nan),
         }
-        episodes_of[name] = (starts[i], mine <= horizon)
+        episodes_of[name] = (starts[i], won)
     return out, episodes_of
 
 

@@ -648,13 +648,8 @@ class Trainer:
         with a ~ pi_f(.|s). Keys ``calibration/{success,c_reset,c_forward,starts}_d{b}``."""
         obs = starts.obs
         k_reset, k_forward = jax.random.split(key)
-        sample = lambda sac, params, k: jax.vmap(sac.sample_action, (None, 0, 0))(  # noqa: E731
-            params, obs, jax.random.split(k, obs.shape[0])
-        )
-        c_reset = self.disc.prob(state.disc, obs, sample(self.reset_sac, state.reset.actor_params, k_reset))
-        c_forward = self.disc.prob(
-            state.disc, obs, sample(self.forward_sac, state.forward.actor_params, k_forward)
-        )
+        c_reset = self.disc.prob(state.disc, obs, self._actions_at(state, obs, k_reset, forward=False))
+        c_forward = self.disc.prob(state.disc, obs, self._actions_at(state, obs, k_forward, forward=True))
         binned = by_distance(
             jax.vmap(self.env.goal_distance)(starts),
             {"success": success, "c_reset": c_reset, "c_forward": c_forward},
@@ -688,17 +683,14 @@ class Trainer:
 
     def curriculum_grid(self, state: TrainState, probe: envs.EnvState, key: jax.Array) -> jax.Array:
         """C(s, a) over probe states ``[P]``, with a ~ pi_r(.|s) as the curriculum scores it."""
-        obs = probe.obs
+        forward = self.cfg.curriculum.score_with_forward_action
+        return self.disc.prob(state.disc, probe.obs, self._actions_at(state, probe.obs, key, forward))
+
+    def _actions_at(self, state: TrainState, obs: jax.Array, key: jax.Array, forward: bool) -> jax.Array:
+        """``[N, action]``: a ~ pi_f(.|s) (``forward``) or a ~ pi_r(.|s) at each of ``obs`` ``[N, obs]``."""
+        sac, role = (self.forward_sac, state.forward) if forward else (self.reset_sac, state.reset)
         keys = jax.random.split(key, obs.shape[0])
-        if self.cfg.curriculum.score_with_forward_action:
-            actions = jax.vmap(self.forward_sac.sample_action, (None, 0, 0))(
-                state.forward.actor_params, obs, keys
-            )
-        else:
-            actions = jax.vmap(self.reset_sac.sample_action, (None, 0, 0))(
-                state.reset.actor_params, obs, keys
-            )
-        return self.disc.prob(state.disc, obs, actions)
+        return jax.vmap(sac.sample_action, (None, 0, 0))(role.actor_params, obs, keys)
 
 
 def trainer_for(cfg: Config) -> Trainer:

@@ -163,12 +163,11 @@ def save(mngr: ocp.CheckpointManager, step: int, state, meta: dict, include_buff
     args = {k: ocp.args.StandardSave(v) for k, v in items.items()}
     args["meta"] = ocp.args.JsonSave({**meta, "step": step, "buffers": include_buffers})
     folder = Path(mngr.directory)
-    kept = _what_is_kept(mngr, step)
     free = shutil.disk_usage(folder).free
     if need > free:
         raise DiskFull(
             f"{folder}: no room for the checkpoint at step {step}: it needs about {need / 2**30:.2f} GiB and "
-            f"{free / 2**30:.2f} GiB are free; {kept}"
+            f"{free / 2**30:.2f} GiB are free; {_what_is_kept(mngr, step)}"
         )
     try:
         mngr.save(step, args=ocp.args.Composite(**args), force=True)
@@ -178,7 +177,7 @@ def save(mngr: ocp.CheckpointManager, step: int, state, meta: dict, include_buff
         # when done: a partial one must not stay, filling the disk and waiting for --resume.
         for partial in folder.glob(f"{step}.orbax-checkpoint-tmp*"):
             shutil.rmtree(partial, ignore_errors=True)
-        cause = _root_cause(e)
+        cause, kept = _root_cause(e), _what_is_kept(mngr, step)
         reason = (
             cause.strerror if isinstance(cause, OSError) and cause.strerror else str(cause).split("\n")[0]
         )

@@ -26,6 +26,20 @@ def read_lines(path: Path) -> tuple[list[str], str]:
     return [line for line in lines if line.strip()], torn
 
 
+def parse_rows(path: Path, lines: list[str]) -> list[dict]:
+    """The rows of ``lines`` (:func:`read_lines` of ``path``); ValueError naming the file and the
+    line if one is not JSON (a damaged file)."""
+    rows = []
+    for number, line in enumerate(lines, 1):
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            raise ValueError(
+                f"{path}: line {number} is not a JSON row (damaged); remove or repair that line"
+            ) from None
+    return rows
+
+
 def append_rows(path: Path, rows: list[dict]) -> None:
     """Append ``rows`` in one write, flushed to disk before returning."""
     with open(path, "a") as f:

@@ -110,9 +110,14 @@ class RunDirectory:
             if entry.name not in existing:
                 shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
 
-    def has_checkpoint(self) -> bool:
+    def checkpoint_steps(self) -> list[int]:
+        """The steps of the folder's complete checkpoints (Orbax's step folders; a partial or set-aside
+        one has another name)."""
         folder = self.path / "checkpoints"
-        return folder.is_dir() and any(p.name.isdigit() for p in folder.iterdir())
+        return [int(p.name) for p in folder.iterdir() if p.name.isdigit()] if folder.is_dir() else []
+
+    def has_checkpoint(self) -> bool:
+        return bool(self.checkpoint_steps())
 
     def refuse_existing_run(self) -> None:
         """A folder holding a run is refused, unless that run never trained (no checkpoint, and no
@@ -120,24 +125,13 @@ class RunDirectory:
         if not (self.metrics.exists() and self.metrics.stat().st_size):
             return
         lines, _ = metrics_file.read_lines(self.metrics)
-        if not self.has_checkpoint() and all(row["step"] == 0 for row in self._rows(lines)):
+        rows = metrics_file.parse_rows(self.metrics, lines)
+        if not self.has_checkpoint() and all(row["step"] == 0 for row in rows):
             self.metrics.unlink()
             return
         raise ConfigError(
             f"{self.path} already holds a run (metrics.jsonl); choose another --out or --resume it"
         )
-
-    def _rows(self, lines: list[str]) -> list[dict]:
-        """The metric rows of ``lines``; ConfigError naming the file and line if one is damaged."""
-        rows = []
-        for number, line in enumerate(lines, 1):
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                raise ConfigError(
-                    f"{self.metrics}: line {number} is not a JSON row (damaged); remove or repair that line"
-                ) from None
-        return rows
 
     def write_meta(self, meta: dict, grid: dict) -> None:
         """config.json, and the probe grid the curriculum figures are drawn on."""
@@ -162,7 +156,7 @@ class RunDirectory:
             )
         kept = [
             line
-            for line, row in zip(lines, self._rows(lines), strict=True)
+            for line, row in zip(lines, metrics_file.parse_rows(self.metrics, lines), strict=True)
             if row["step"] <= after_step and not row.get("stopped")
         ]
         self.metrics.write_text("".join(line + "\n" for line in kept))
