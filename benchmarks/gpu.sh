@@ -4,6 +4,8 @@
 #   time:ARGS    benchmarks/throughput.py ARGS, in the foreground, rows appended to throughput.txt;
 #                time@DIR:ARGS runs DIR's copy of it over DIR's code (a checkout of an earlier commit,
 #                carried: git archive COMMIT arl_jax envs benchmarks configs pyproject.toml | tar x -C DIR)
+#   timeK:ARGS   K copies of it at once (K = 2..9), each timing over the same seconds once all K have
+#                compiled (throughput.py --together), and their total: several runs sharing the card
 #   NAME=ARGS    python -m arl_jax.train --out /tmp/arl_runs/NAME ARGS, detached (setsid) so that it
 #                trains on between commands while the machine is held; a later command naming the
 #                same job finds it running and only watches it, or resumes it (--resume) if it
@@ -32,6 +34,27 @@ alive() { [ -f "$runs/$1.pid" ] && kill -0 "$(cat "$runs/$1.pid")" 2>/dev/null; 
 names=()
 for job in "$@"; do
   case $job in
+    time[2-9]:*)
+      copies=${job:4:1}; args=${job#*:}; mark=/tmp/together.$$.$RANDOM
+      echo "== $(date -u +%FT%TZ) this tree: $copies x throughput.py $args" >> "$runs/throughput.txt"
+      for ((c = 0; c < copies; c++)); do
+        # shellcheck disable=SC2086
+        python3 benchmarks/throughput.py $args --together "$mark:$copies" > "$runs/together.$c.txt" 2>&1 &
+      done
+      wait
+      cat "$runs"/together.*.txt >> "$runs/throughput.txt"
+      python3 - "$runs"/together.*.txt <<'PY' | tee -a "$runs/throughput.txt"
+import collections, json, sys
+total = collections.Counter()
+for name in sys.argv[1:]:
+    for line in open(name):
+        if line.startswith("{"):
+            row = json.loads(line)
+            total[row["seeds"]] += row["seed_steps_per_s"]
+for seeds, rate in sorted(total.items()):
+    print(f"{len(sys.argv) - 1} copies at once, {seeds} seeds each: {rate:,.0f} seed-steps/s in total")
+PY
+      rm -f "$runs"/together.*.txt ;;
     time:*|time@*)
       spec=${job#time}; tree=.  # spec: ":ARGS" or "@DIR:ARGS"
       if [ "${spec:0:1}" = @ ]; then tree=${spec%%:*}; tree=${tree#@}; fi

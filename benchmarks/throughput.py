@@ -56,13 +56,15 @@ def measure(
     loop_steps: int = 0,
     first_seeds: int | None = None,
     hlo_path: str | None = None,
+    ready=None,
 ) -> dict:
     """The vmapped, scanned chunk's speed; with ``loop_steps``, also the per-seed Python loop's
     (``PythonLoop``), timed in turns with the chunk (one chunk, then ``loop_steps`` loop steps per
     seed, ``repeats`` times), so a host whose speed drifts (a shared CPU) slows both alike. With
     ``first_seeds``, only the program's first that many seeds run (one method of a method sweep).
     With ``hlo_path``, the compiled program's optimized HLO is written there, gzipped, to study
-    its kernels away from the device."""
+    its kernels away from the device. ``ready`` runs after the warm-up call, before the timing
+    (``start_together``)."""
     trainer = Trainer(cfg)
     check_memory(trainer, jax.devices()[0])
     state = trainer.init_all()
@@ -75,7 +77,7 @@ def measure(
     loop_times = []
     between = (lambda: loop_times.append(loop.run(loop_steps))) if loop else None
     run_chunk = chunk_program(trainer)
-    compiled, compile_s, chunk_times, _ = compile_and_time(run_chunk, (state,), repeats, between)
+    compiled, compile_s, chunk_times, _ = compile_and_time(run_chunk, (state,), repeats, between, ready)
     chunk_s = median(chunk_times)
     hlo = compiled.as_text()
     kinds = kernels_by_kind(hlo)
@@ -149,6 +151,29 @@ class PythonLoop:
             self.states = [self.step(s)[0] for s in self.states]
         jax.block_until_ready(self.states)
         return time.perf_counter() - t0
+
+
+def start_together(spec: str, round_name: str, timeout_s: float = 900.0):
+    """For ``--together DIR:N``: a callable that marks this process ready in DIR and waits until N
+    processes are, so that N copies started at once (``benchmarks/gpu.sh``'s ``timeN:`` job) time
+    their chunks over the same seconds, after each has compiled. Each ``round_name`` (one seed
+    count) has its own marks."""
+    folder, _, count = spec.rpartition(":")
+    if not folder or not count.isdigit() or int(count) < 1:
+        raise SystemExit(f"throughput.py: --together is DIR:N (N copies), got {spec!r}")
+    folder = os.path.join(folder, round_name)
+
+    def wait():
+        os.makedirs(folder, exist_ok=True)
+        open(os.path.join(folder, str(os.getpid())), "w").close()
+        deadline = time.monotonic() + timeout_s
+        while len(os.listdir(folder)) < int(count):
+            if time.monotonic() > deadline:
+                marks = len(os.listdir(folder))
+                raise SystemExit(f"throughput.py: {marks} of {count} copies ready in {folder}")
+            time.sleep(0.05)
+
+    return wait
 
 
 def cost(cfg: config_lib.Config) -> dict:
@@ -279,6 +304,11 @@ def main(argv=None) -> int:
     p.add_argument("--hlo-dir", help="write each row's optimized HLO here (gzipped text)")
     p.add_argument("--floor", action="store_true", help="also report XLA's cost analysis against the device")
     p.add_argument(
+        "--together",
+        metavar="DIR:N",
+        help="one of N copies started at once: time only once all N have compiled (marks kept in DIR)",
+    )
+    p.add_argument(
         "--methods",
         help="comma-separated methods: time them in one program against one program each, and the "
         "method axis's cost (see above)",
@@ -295,7 +325,10 @@ def main(argv=None) -> int:
     for n in [int(s) for s in args.seeds.split(",")]:
         cfg = benchmark_config(args, n, [])
         try:
-            result = measure(cfg, args.repeats, args.python_loop, hlo_path=_hlo_path(args, f"{n}seeds"))
+            ready = start_together(args.together, f"{n}seeds") if args.together else None
+            result = measure(
+                cfg, args.repeats, args.python_loop, hlo_path=_hlo_path(args, f"{n}seeds"), ready=ready
+            )
         except config_lib.ConfigError as e:
             print(f"seeds={n}: skipped: {e}", file=sys.stderr)
             continue
@@ -312,6 +345,7 @@ def main(argv=None) -> int:
             "command": " ".join(["python", *sys.argv]),
             "overrides": args.set,
             "xla_flags": os.environ.get("XLA_FLAGS", ""),
+            "copies_at_once": int(args.together.rpartition(":")[2]) if args.together else 1,
             "versions": versions(),
             **result,
         }

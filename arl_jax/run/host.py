@@ -85,15 +85,23 @@ def reduce_chunk(metrics: dict) -> dict:
     }
 
 
-def compile_and_time(fn, args: tuple, repeats: int, between: Callable[[], None] | None = None):
+def compile_and_time(
+    fn,
+    args: tuple,
+    repeats: int,
+    between: Callable[[], None] | None = None,
+    ready: Callable[[], None] | None = None,
+):
     """Compile jitted ``fn`` for ``args``, call it once to warm up, then time ``repeats`` calls, each
     fed the previous call's first output (the donated state); ``between`` runs after each timed call
-    (outside its timing). Returns the compiled program, its compile seconds, the seconds of each
-    timed call and the last outputs."""
+    (outside its timing), ``ready`` once before the first. Returns the compiled program, its compile
+    seconds, the seconds of each timed call and the last outputs."""
     t0 = time.perf_counter()
     compiled = fn.lower(*args).compile()
     compile_s = time.perf_counter() - t0
     out = jax.block_until_ready(compiled(*args))  # first call: allocation and warm-up
+    if ready is not None:
+        ready()
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
