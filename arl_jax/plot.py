@@ -491,8 +491,9 @@ def table2(table: list[dict]) -> str:
     paper's order), AS, SR and MR of each env, the step they are read at, and for the paper's envs
     the paper's own AS / SR / MR beside them."""
     env_names = sorted({t["env"] for t in table})
-    methods = sorted({t["method"] for t in table}, key=_table2_rank)
-    cells = {(t["method"], t["env"]): t for t in table}
+    # The env is the column here, so runs of several envs share a row per method.
+    cells = {(t["method"].removeprefix(f"{t['env']}: "), t["env"]): t for t in table}
+    methods = sorted({method for method, _ in cells}, key=_table2_rank)
     columns = [
         f"{e} AS | {e} AS of successes | {e} SR | {e} SR at step 0 | {e} MR | {e} MR per 1M steps | {e} step"
         + (f" | {e} Table II AS / SR / MR" if e in PAPER_TABLE2 else "")

@@ -3,7 +3,8 @@
 A folder lists its stated figures in ``claims.json``: each claim names a run (a subfolder with
 ``metrics.jsonl`` or ``metrics.jsonl.gz``, or a path relative to ``results/``), a metric, a log step
 (``last`` for the run's last), a statistic over the seeds (``mean``, ``std``, ``min``, ``max``, or
-``seed:I`` for one seed) and the value as the README writes it, with its decimals. The check
+``seed:I`` for one seed), in a run of several methods the ``method`` its rows are of, and the value
+as the README writes it, with its decimals. The check
 passes when every value rounds to what is written. Prints one line per claim that does not, and
 exits 1 if any.
 
@@ -37,7 +38,9 @@ def value_of(rows: list[dict], claim: dict) -> float:
     at = {
         r["seed"]: r[claim["metric"]]
         for r in rows
-        if r["step"] == step and r.get(claim["metric"]) is not None
+        if r["step"] == step
+        and r.get(claim["metric"]) is not None
+        and r.get("method", claim.get("method")) == claim.get("method", r.get("method"))
     }
     if not at:
         raise KeyError(f"no {claim['metric']} at step {step}")
@@ -58,7 +61,8 @@ def check(folder: Path) -> list[str]:
         digits = claim.get("digits", 2)
         if round(got, digits) != round(float(claim["value"]), digits):
             wrong.append(
-                f"{claim['run']} {claim['metric']} {claim.get('stat', 'mean')} at {claim['step']}: "
+                f"{claim['run']}{' ' + claim['method'] if 'method' in claim else ''} {claim['metric']}"
+                f" {claim.get('stat', 'mean')} at {claim['step']}: "
                 f"the README says {claim['value']}, the metrics give {got:.{digits}f}"
             )
     return wrong

@@ -114,15 +114,24 @@ def test_the_ant_gait_search_finds_a_gait_that_walks(capsys):
     assert row["scale_as"] == pytest.approx(row["mean_route_m"] / (row["gait_speed_m_per_s"] * 0.05))
 
 
-def test_every_figure_the_curriculum_results_state_is_recomputed_from_their_metrics(tmp_path):
+RESULTS = Path(__file__).resolve().parents[1] / "results"
+CLAIMED = sorted(p.parent.name for p in RESULTS.glob("*/claims.json"))
+
+
+@pytest.mark.parametrize("folder", CLAIMED)
+def test_every_figure_a_results_folder_states_is_recomputed_from_its_metrics(folder):
+    import check_results
+
+    assert check_results.check(RESULTS / folder) == []
+
+
+def test_a_figure_the_metrics_do_not_give_is_named(tmp_path):
     import json
     import shutil
 
     import check_results
 
     folder = Path(__file__).resolve().parents[1] / "results" / "h200_2026-12-21_curriculum"
-    assert check_results.check(folder) == []
-    # A figure the metrics do not give is named.
     claims = json.loads((folder / "claims.json").read_text())
     claims[0] = {**claims[0], "value": 0.5}
     copy = tmp_path / "copy"

@@ -188,6 +188,11 @@ def test_plot_keeps_runs_of_different_envs_apart_and_refuses_bad_inputs_in_one_l
     assert "| maze2d_4way | maze2d_4way: ours | 100 | 2 |" in table and "0.50 ± 0.00" in table
     seeds = (tmp_path / "plots" / "seeds.md").read_text()
     assert "### maze2d_1way: ours" in seeds and "### maze2d_4way: ours" in seeds
+    # Table II has the envs as columns: one row for ours, each task's cells and the paper's beside them.
+    rows = (tmp_path / "plots" / "table2.md").read_text().splitlines()[2:]
+    assert len(rows) == 1 and rows[0].startswith("| ours | 10.0 ± 0.0 |"), rows
+    assert "| 1.00 ± 0.00 |" in rows[0] and "| 0.50 ± 0.00 |" in rows[0]
+    assert "| 82.4 / 0.99 / 593.0 |" in rows[0] and rows[0].endswith("| 32.1 / 1.00 / 605.7 |")
     capsys.readouterr()
     assert plot.main([str(tmp_path / "a"), "--max-step", "-1"]) == 2
     assert capsys.readouterr().err.strip() == "error: --max-step must be >= 0, got -1"
