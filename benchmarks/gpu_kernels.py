@@ -1,11 +1,14 @@
-"""Kernels per training step on a GPU that is not here: the training chunk compiled for a described
-card (XLA's deviceless compile), then counted by kind and by the step's stage.
+"""Kernels, FLOPs and bytes per training step on a GPU that is not here: the training chunk compiled
+for a described card (XLA's deviceless compile), its kernels counted by kind and by the step's
+stage, and XLA's cost analysis (FLOPs and bytes accessed) of one step. XLA gives no cost analysis
+for a deviceless compile, so those two come from the CPU backend's compile of the same step (the
+row says which backend); on the card, ``throughput.py --floor`` gives the card's own.
 
-A GPU's step at 10 seeds is bound by how many kernels it launches (benchmarks/RESULTS.md), so
-the count says what a change removed before any device time is spent on timing it. The count
-comes from the same compiler passes a real card runs; only the autotuner's choices (tile sizes,
-which gemm backend) cannot be made without the card, so a gemm may be a different kind of kernel
-on the card, but not a different number.
+The kernel count alone did not predict the card's time (benchmarks/RESULTS.md: the stacked pass
+cut kernels and was slower), so the row carries FLOPs and bytes beside it. The counts come from
+the same compiler passes a real card runs; only the autotuner's choices (tile sizes, which gemm
+backend) cannot be made without the card, so a gemm may be a different kind of kernel on the card,
+but not a different number. ``compute_dtype=auto`` is resolved as on a GPU (bfloat16).
 
 Needs jax's CUDA plugin (`pip install "jax[cuda12]==<the device's jax>"`), not a GPU:
 
@@ -26,7 +29,7 @@ import os
 import sys
 
 import jax
-from throughput import benchmark_config, chunk_program  # beside this script
+from throughput import benchmark_config, chunk_program, cost  # beside this script
 
 from arl_jax import config as config_lib
 from arl_jax import scopes
@@ -76,7 +79,7 @@ def main(argv=None) -> int:
     p.add_argument("--hlo", help="also write the optimized HLO here (gzipped text)")
     args = p.parse_args(argv)
 
-    cfg = benchmark_config(args, args.seeds, [])
+    cfg = config_lib.with_concrete_dtype(benchmark_config(args, args.seeds, []), "gpu")
     with open(args.target) as f:
         device = target_device(f.read())
     hlo = compile_chunk(cfg, device)
@@ -95,9 +98,17 @@ def main(argv=None) -> int:
         "kernels_per_step": sum(kinds.values()) / args.chunk,
         "kernels_per_step_by_kind": {k: v / args.chunk for k, v in kinds.most_common()},
         "kernels_per_step_by_scope": {k: v / args.chunk for k, v in stages.most_common()},
+        "compute_dtype": cfg.compute_dtype,
+        # XLA has no cost analysis for a deviceless compile (it returns None): the CPU backend's.
+        "cost_backend": "cpu",
+        **cost(cfg),
     }
     print(json.dumps(row), flush=True)
-    print(f"{row['kernels_per_step']:.0f} kernels per step ({device.device_kind}, {args.seeds} seeds)")
+    print(
+        f"{row['kernels_per_step']:.0f} kernels, {row['flops_per_step'] / 1e9:.2f} GFLOP and"
+        f" {row['bytes_per_step'] / 1e6:,.0f} MB accessed per step ({device.device_kind}, {args.seeds} seeds,"
+        f" {cfg.compute_dtype}; FLOPs and bytes from the {row['cost_backend']} backend's cost analysis)"
+    )
     for title in ("kind", "scope"):
         counts = row[f"kernels_per_step_by_{title}"]
         print(f"  by {title}: " + ", ".join(f"{k} {v:.0f}" for k, v in counts.items() if v >= 0.5))
