@@ -158,6 +158,34 @@ class BufferConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class SpeedConfig:
+    """How the step is run, never what it computes: each option gives the same algorithm (floats may
+    differ in the last bits where XLA fuses differently). Measured effects: benchmarks/RESULTS.md.
+    Their keys were top-level before 2026-12-22 (``chunk_steps``...), and those still load."""
+
+    chunk_steps: int = 1_000
+    """Env steps per compiled lax.scan call; must divide eval_every."""
+    scan_unroll: int = 1
+    """Steps per iteration of the chunk's loop (``lax.scan``'s ``unroll``): a speed option, same
+    algorithm (floats differ in the last bits: XLA fuses across steps), a longer compile. Its
+    measured effect: benchmarks/RESULTS.md."""
+    chunk_auto: bool = True
+    """On a CPU, shorten chunk_steps where a chunk would take over ~6 s (estimated from the step's
+    FLOPs before compiling), so that progress shows and a stop comes within seconds."""
+    stack_roles: bool = True
+    """Each step, one SAC update of the role that acted (selected per seed) instead of updating both
+    roles and discarding one: the same result for half the SAC work. Needs equal network sizes and
+    Adam betas for both roles (otherwise both are updated)."""
+    compute_dtype: str = "auto"
+    """Dtype of every network's matmuls and activations: float32, bfloat16 (parameters, Adam
+    moments, targets and losses stay float32), or auto: bfloat16 on a GPU, float32 elsewhere
+    (a run records the one it used). Its effect on learning and speed: benchmarks/RESULTS.md."""
+    devices: int | None = None
+    """Devices to spread the seeds over (a `seed` mesh axis); unset: as many of the visible devices
+    as divide the seed count evenly."""
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     """Everything a training run needs. Defaults are the paper's Table I."""
 
@@ -179,34 +207,14 @@ class Config:
     first_seed=3`` is seed 3 of a 10-seed run, with its keys)."""
     steps: int = 1_000_000
     """Env steps per seed."""
-    devices: int | None = None
-    """Devices to spread the seeds over (a `seed` mesh axis); unset: as many of the visible devices
-    as divide the seed count evenly."""
     batch_size: int = 256
     """Batch size of every update."""
     warmup_steps: int = 5_000
     """Initial env steps with uniform random actions and no updates (fills the buffers)."""
-    chunk_steps: int = 1_000
-    """Env steps per compiled lax.scan call; must divide eval_every."""
-    scan_unroll: int = 1
-    """Steps per iteration of the chunk's loop (``lax.scan``'s ``unroll``): a speed option, same
-    algorithm (floats differ in the last bits: XLA fuses across steps), a longer compile. Its
-    measured effect: benchmarks/RESULTS.md."""
-    chunk_auto: bool = True
-    """On a CPU, shorten chunk_steps where a chunk would take over ~6 s (estimated from the step's
-    FLOPs before compiling), so that progress shows and a stop comes within seconds."""
     eval_every: int = 10_000
     """Env steps between evaluations (and metric rows)."""
     eval_episodes: int = 100
     """Episodes from uniform valid initial states per evaluation and seed."""
-    stack_roles: bool = True
-    """Each step, one SAC update of the role that acted (selected per seed) instead of updating both
-    roles and discarding one: the same result for half the SAC work. Needs equal network sizes and
-    Adam betas for both roles (otherwise both are updated)."""
-    compute_dtype: str = "auto"
-    """Dtype of every network's matmuls and activations: float32, bfloat16 (parameters, Adam
-    moments, targets and losses stay float32), or auto: bfloat16 on a GPU, float32 elsewhere
-    (a run records the one it used). Its effect on learning and speed: benchmarks/RESULTS.md."""
     forward: SACConfig = SACConfig(learning_rate=1e-4)
     """Forward policy (sparse task reward)."""
     reset: SACConfig = SACConfig(learning_rate=3e-5)
@@ -223,6 +231,8 @@ class Config:
     """Settings of the lnt method."""
     checkpoint: CheckpointConfig = CheckpointConfig()
     """Checkpointing."""
+    speed: SpeedConfig = SpeedConfig()
+    """How the step runs (chunks, unrolling, dtype, devices): speed, not the algorithm."""
 
 
 def _field_types(cls) -> dict[str, Any]:
@@ -284,7 +294,26 @@ def _coerce(value: Any, tp, key: str) -> Any:
     raise ConfigError(f"{key}: unsupported field type {tp}")
 
 
+# Keys that moved into a section, by their old top-level name: a run's config.json, a TOML file or
+# a --set that uses the old name still loads.
+MOVED_KEYS = {
+    name: f"speed.{name}"
+    for name in ("chunk_steps", "chunk_auto", "scan_unroll", "stack_roles", "compute_dtype", "devices")
+}
+
+
+def _moved(updates: dict[str, Any]) -> dict[str, Any]:
+    """``updates`` with the top-level keys of MOVED_KEYS put under their sections."""
+    out = {k: v for k, v in updates.items() if k not in MOVED_KEYS}
+    for old in updates.keys() & MOVED_KEYS.keys():
+        section, name = MOVED_KEYS[old].split(".")
+        out[section] = {**out.get(section, {}), name: updates[old]}
+    return out
+
+
 def _apply(cfg, updates: dict[str, Any], prefix: str = ""):
+    if not prefix:
+        updates = _moved(updates)
     types_ = _field_types(type(cfg))
     changes = {}
     for name, value in updates.items():
@@ -366,7 +395,10 @@ def concrete_dtype(name: str, backend: str) -> str:
 
 
 def with_concrete_dtype(cfg: Config, backend: str) -> Config:
-    return dataclasses.replace(cfg, compute_dtype=concrete_dtype(cfg.compute_dtype, backend))
+    speed = cfg.speed
+    return dataclasses.replace(
+        cfg, speed=dataclasses.replace(speed, compute_dtype=concrete_dtype(speed.compute_dtype, backend))
+    )
 
 
 def with_buffer_capacity(cfg: Config, capacity: int) -> Config:
@@ -394,16 +426,19 @@ def validate(cfg: Config) -> None:
     need(-(2**63) <= cfg.seed < 2**63, f"seed must fit in 64 bits, got {cfg.seed}")
     need(cfg.seeds >= 1, f"seeds must be >= 1, got {cfg.seeds}")
     need(cfg.first_seed >= 0, f"first_seed must be >= 0, got {cfg.first_seed}")
-    need(cfg.devices is None or cfg.devices >= 1, f"devices must be >= 1 or unset, got {cfg.devices}")
+    need(
+        cfg.speed.devices is None or cfg.speed.devices >= 1,
+        f"speed.devices must be >= 1 or unset, got {cfg.speed.devices}",
+    )
     need(cfg.steps >= 1, f"steps must be >= 1, got {cfg.steps}")
     need(cfg.batch_size >= 1, f"batch_size must be >= 1, got {cfg.batch_size}")
     need(cfg.warmup_steps >= 0, f"warmup_steps must be >= 0, got {cfg.warmup_steps}")
-    need(cfg.chunk_steps >= 1, f"chunk_steps must be >= 1, got {cfg.chunk_steps}")
-    need(cfg.scan_unroll >= 1, f"scan_unroll must be >= 1, got {cfg.scan_unroll}")
+    need(cfg.speed.chunk_steps >= 1, f"speed.chunk_steps must be >= 1, got {cfg.speed.chunk_steps}")
+    need(cfg.speed.scan_unroll >= 1, f"speed.scan_unroll must be >= 1, got {cfg.speed.scan_unroll}")
     need(cfg.eval_every >= 1, f"eval_every must be >= 1, got {cfg.eval_every}")
     need(
-        cfg.eval_every % cfg.chunk_steps == 0,
-        f"chunk_steps ({cfg.chunk_steps}) must divide eval_every ({cfg.eval_every})",
+        cfg.eval_every % cfg.speed.chunk_steps == 0,
+        f"speed.chunk_steps ({cfg.speed.chunk_steps}) must divide eval_every ({cfg.eval_every})",
     )
     need(cfg.checkpoint.every >= 1, f"checkpoint.every must be >= 1, got {cfg.checkpoint.every}")
     need(cfg.checkpoint.keep >= 1, f"checkpoint.keep must be >= 1, got {cfg.checkpoint.keep}")
@@ -413,8 +448,8 @@ def validate(cfg: Config) -> None:
     )
     need(cfg.eval_episodes >= 1, f"eval_episodes must be >= 1, got {cfg.eval_episodes}")
     need(
-        cfg.compute_dtype in COMPUTE_DTYPES,
-        f"compute_dtype must be one of {', '.join(COMPUTE_DTYPES)}, got {cfg.compute_dtype!r}",
+        cfg.speed.compute_dtype in COMPUTE_DTYPES,
+        f"speed.compute_dtype must be one of {', '.join(COMPUTE_DTYPES)}, got {cfg.speed.compute_dtype!r}",
     )
     need(
         cfg.rnd.reward_scale in REWARD_SCALES,

@@ -149,7 +149,7 @@ def main(argv=None) -> int:
         args.set,
         env=args.env,
         seeds=args.seeds,
-        chunk_steps=args.chunk,
+        speed={"chunk_steps": args.chunk},
         steps=max(args.capacity, args.chunk),
         warmup_steps=0,
         buffer={"capacity": args.capacity},

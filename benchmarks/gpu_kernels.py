@@ -98,7 +98,7 @@ def main(argv=None) -> int:
         "kernels_per_step": sum(kinds.values()) / args.chunk,
         "kernels_per_step_by_kind": {k: v / args.chunk for k, v in kinds.most_common()},
         "kernels_per_step_by_scope": {k: v / args.chunk for k, v in stages.most_common()},
-        "compute_dtype": cfg.compute_dtype,
+        "compute_dtype": cfg.speed.compute_dtype,
         # XLA has no cost analysis for a deviceless compile (it returns None): the CPU backend's.
         "cost_backend": "cpu",
         **cost(cfg),
@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     print(
         f"{row['kernels_per_step']:.0f} kernels, {row['flops_per_step'] / 1e9:.2f} GFLOP and"
         f" {row['bytes_per_step'] / 1e6:,.0f} MB accessed per step ({device.device_kind}, {args.seeds} seeds,"
-        f" {cfg.compute_dtype}; FLOPs and bytes from the {row['cost_backend']} backend's cost analysis)"
+        f" {cfg.speed.compute_dtype}; FLOPs and bytes from the {row['cost_backend']} backend's cost analysis)"
     )
     for title in ("kind", "scope"):
         counts = row[f"kernels_per_step_by_{title}"]

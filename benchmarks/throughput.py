@@ -89,15 +89,15 @@ def measure(
         "program_seeds": seeds,
         "compile_s": compile_s,
         "chunk_s_median": chunk_s,
-        "step_ms": 1e3 * chunk_s / cfg.chunk_steps,
-        "seed_steps_per_s": seeds * cfg.chunk_steps / chunk_s,
+        "step_ms": 1e3 * chunk_s / cfg.speed.chunk_steps,
+        "seed_steps_per_s": seeds * cfg.speed.chunk_steps / chunk_s,
         # From the compiled program, so every change shows what it removed (host.kernels_by_kind).
-        "kernels_per_step": sum(kinds.values()) / cfg.chunk_steps,
-        "kernels_per_step_by_kind": {k: v / cfg.chunk_steps for k, v in kinds.most_common()},
+        "kernels_per_step": sum(kinds.values()) / cfg.speed.chunk_steps,
+        "kernels_per_step_by_kind": {k: v / cfg.speed.chunk_steps for k, v in kinds.most_common()},
         "kernels_per_step_by_scope": {
-            k: v / cfg.chunk_steps for k, v in kernels_by_scope(hlo, scopes.NAMES).most_common()
+            k: v / cfg.speed.chunk_steps for k, v in kernels_by_scope(hlo, scopes.NAMES).most_common()
         },
-        "turns_seed_steps_per_s": [seeds * cfg.chunk_steps / t for t in chunk_times],
+        "turns_seed_steps_per_s": [seeds * cfg.speed.chunk_steps / t for t in chunk_times],
         **memory,
     }
     if loop:
@@ -216,7 +216,7 @@ def benchmark_config(args, seeds: int, overrides: list[str]) -> config_lib.Confi
         [*args.set, *overrides],
         env=args.env,
         seeds=seeds,
-        chunk_steps=args.chunk,
+        speed={"chunk_steps": args.chunk},
         eval_every=args.chunk,
         steps=max(args.capacity, args.chunk),
         warmup_steps=0,

@@ -178,7 +178,7 @@ def test_chunks_that_would_take_long_on_this_machine_are_shortened(monkeypatch, 
     argv = ["--config", "tiny", "--set", "chunk_auto=true"]  # its programs but the chunk are TINY's
     assert train.main([*argv, "--out", str(out), "--no-progress"]) == 0
     assert "chunks of 5 steps instead of 100" in capsys.readouterr().err
-    assert json.loads((out / "config.json").read_text())["config"]["chunk_steps"] == 5
+    assert json.loads((out / "config.json").read_text())["config"]["speed"]["chunk_steps"] == 5
 
 
 BAD_INPUTS = [

@@ -1,3 +1,5 @@
+import dataclasses
+
 import pytest
 
 from arl_jax import config as config_lib
@@ -64,3 +66,19 @@ def test_a_toml_syntax_error_names_the_file(tmp_path):
     bad.write_text("seeds = = 3\n")
     with pytest.raises(config_lib.ConfigError, match=r"bad\.toml: not valid TOML: .*line 1"):
         config_lib.load(bad)
+
+
+def test_the_speed_options_are_one_section_and_their_old_top_level_keys_still_load():
+    cfg = config_lib.load("tiny", ["speed.scan_unroll=2"])
+    assert cfg.speed.chunk_steps == 100 and cfg.speed.scan_unroll == 2 and not cfg.speed.chunk_auto
+    saved = config_lib.to_dict(cfg)
+    assert "chunk_steps" not in saved and saved["speed"]["chunk_steps"] == 100
+    # A --set, a keyword and a config.json of a run from before the section, by the old names.
+    old = config_lib.load("tiny", ["chunk_steps=50", "compute_dtype=bfloat16"], stack_roles=False)
+    assert (old.speed.chunk_steps, old.speed.compute_dtype, old.speed.stack_roles) == (50, "bfloat16", False)
+    flat = (
+        {k: v for k, v in saved.items() if k != "speed"} | saved["speed"] | {"chunk_steps": 20, "devices": 1}
+    )
+    assert config_lib.from_dict(flat).speed == dataclasses.replace(cfg.speed, chunk_steps=20, devices=1)
+    with pytest.raises(config_lib.ConfigError, match="speed.chunk_steps"):
+        config_lib.load("tiny", ["speed.chunk_steps=0"])

@@ -37,7 +37,7 @@ def test_a_stop_before_training_saves_nothing_says_so_and_leaves_no_run(tmp_path
 def test_a_rejected_run_leaves_nothing_behind_and_keeps_what_was_there(tmp_path, capsys):
     run = tmp_path / "run"
     assert train.main([*TINY, "--steps", "450", "--out", str(run)]) == 2  # not a multiple of the chunk
-    assert "must be a multiple of chunk_steps" in capsys.readouterr().err and not run.exists()
+    assert "must be a multiple of speed.chunk_steps" in capsys.readouterr().err and not run.exists()
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.txt").write_text("mine")

@@ -184,7 +184,7 @@ def test_auto_compute_dtype_is_bfloat16_on_a_gpu_only_and_a_run_records_the_one_
     assert config_lib.concrete_dtype("auto", "tpu") == "float32"
     assert config_lib.concrete_dtype("float32", "gpu") == "float32"
     pinned = config_lib.with_concrete_dtype(config_lib.load("tiny"), "gpu")
-    assert config_lib.to_dict(pinned)["compute_dtype"] == "bfloat16"
+    assert config_lib.to_dict(pinned)["speed"]["compute_dtype"] == "bfloat16"
 
 
 @pytest.mark.slow  # about 60 s on two cores

@@ -185,7 +185,7 @@ class Trainer:
         self.methods = Methods.of(self.groups)
         self.derived = derived(cfg, self.env.max_episode_steps)
         obs_size, act_size = self.env.observation_size, self.env.action_size
-        dtype = jnp.dtype(concrete_dtype(cfg.compute_dtype, jax.default_backend()))
+        dtype = jnp.dtype(concrete_dtype(cfg.speed.compute_dtype, jax.default_backend()))
         # Algorithm 1's trials never end in a terminal, so the forward critic is standard SAC's;
         # the first-success trial's terminal at the goal would make avoiding it pay alpha * H per step.
         self.fixed_length_trials = cfg.curriculum.trial_end == "horizon"
@@ -202,7 +202,7 @@ class Trainer:
         self.rnd = RND(obs_size, cfg.rnd, dtype)
         self.disc = Discriminator(obs_size, act_size, cfg.disc, dtype)
         # Both roles' learners have the same shapes and Adam settings, so one update serves both.
-        self.stack_roles = cfg.stack_roles and (
+        self.stack_roles = cfg.speed.stack_roles and (
             cfg.forward.hidden_sizes,
             cfg.forward.adam_b1,
             cfg.forward.adam_b2,
@@ -601,7 +601,7 @@ class Trainer:
         }
 
     def chunk(self, state: TrainState) -> tuple[TrainState, dict]:
-        """``cfg.chunk_steps`` steps of one seed; metrics (float32) stacked ``[chunk_steps]``."""
+        """``cfg.speed.chunk_steps`` steps of one seed; metrics (float32) stacked ``[chunk_steps]``."""
         names: list[str] = []
 
         def body(s, _):
@@ -611,7 +611,7 @@ class Trainer:
             return s, jnp.stack([metrics[k].astype(jnp.float32) for k in names])
 
         state, rows = jax.lax.scan(
-            body, state, None, length=self.cfg.chunk_steps, unroll=self.cfg.scan_unroll
+            body, state, None, length=self.cfg.speed.chunk_steps, unroll=self.cfg.speed.scan_unroll
         )
         return state, {k: rows[:, i] for i, k in enumerate(names)}
 

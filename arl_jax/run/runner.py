@@ -151,12 +151,12 @@ def step_seconds_estimate(trainer: Trainer) -> float:
 
 
 def chunk_for(cfg: Config, step_s: float, target_s: float = CHUNK_TARGET_S) -> int:
-    """cfg.chunk_steps, or where a chunk would take over twice ``target_s``, the longest chunk that
+    """cfg.speed.chunk_steps, or where a chunk would take over twice ``target_s``, the longest chunk that
     divides eval_every and steps and fits ``target_s`` (at least one step)."""
-    if cfg.chunk_steps * step_s <= 2 * target_s:
-        return cfg.chunk_steps
+    if cfg.speed.chunk_steps * step_s <= 2 * target_s:
+        return cfg.speed.chunk_steps
     unit = math.gcd(cfg.eval_every, cfg.steps)
-    fitting = [d for d in range(1, cfg.chunk_steps + 1) if unit % d == 0 and d * step_s <= target_s]
+    fitting = [d for d in range(1, cfg.speed.chunk_steps + 1) if unit % d == 0 and d * step_s <= target_s]
     return max(fitting, default=1)
 
 
@@ -164,18 +164,18 @@ def sized_for_this_machine(cfg: Config, resume: bool) -> tuple[Config, Trainer]:
     """The config and its trainer; on a CPU (``chunk_auto``), with chunks short enough that
     progress shows and a stop comes within seconds."""
     trainer = trainer_for(cfg)
-    if not cfg.chunk_auto or jax.default_backend() != "cpu" or resume:
+    if not cfg.speed.chunk_auto or jax.default_backend() != "cpu" or resume:
         return cfg, trainer
     step_s = step_seconds_estimate(trainer)
     chunk = chunk_for(cfg, step_s)
-    if chunk == cfg.chunk_steps:
+    if chunk == cfg.speed.chunk_steps:
         return cfg, trainer
     print(
         f"a step takes about {step_s:.2f} s here: chunks of {chunk} steps instead of "
-        f"{cfg.chunk_steps}, so progress shows and a stop comes within seconds",
+        f"{cfg.speed.chunk_steps}, so progress shows and a stop comes within seconds",
         file=sys.stderr,
     )
-    cfg = dataclasses.replace(cfg, chunk_steps=chunk)
+    cfg = dataclasses.replace(cfg, speed=dataclasses.replace(cfg.speed, chunk_steps=chunk))
     return cfg, trainer_for(cfg)
 
 
@@ -253,12 +253,14 @@ class Run:
     def __init__(self, cfg: Config, trainer: Trainer, run_dir: RunDirectory, resume: bool, stop: StopRequest):
         self.cfg, self.trainer, self.dir = cfg, trainer, run_dir
         device = jax.devices()[0]
-        n_devices = sharding.device_count_for(trainer.n_seeds, cfg.devices)
+        n_devices = sharding.device_count_for(trainer.n_seeds, cfg.speed.devices)
         mesh = sharding.seed_mesh(n_devices)
         check_memory(trainer, device, n_devices)
         self.primary = jax.process_index() == 0  # the one process that writes logs (multi-host runs)
-        if cfg.steps % cfg.chunk_steps:
-            raise ConfigError(f"steps ({cfg.steps}) must be a multiple of chunk_steps ({cfg.chunk_steps})")
+        if cfg.steps % cfg.speed.chunk_steps:
+            raise ConfigError(
+                f"steps ({cfg.steps}) must be a multiple of speed.chunk_steps ({cfg.speed.chunk_steps})"
+            )
         self.mngr = checkpoint_lib.manager(run_dir.path, cfg.checkpoint.keep)
         if resume and self.mngr.latest_step() is None:
             raise checkpoint_lib.CheckpointError(f"{run_dir.path} has no checkpoint to resume from")
@@ -413,11 +415,11 @@ class Run:
                 seconds = time.time() - chunk_start
                 if not first_chunk:  # the first one's time is mostly its compile
                     self.stop.chunk_seconds = seconds
-                postfix["sps"] = f"{cfg.chunk_steps * n / seconds:,.0f}"  # of this chunk
+                postfix["sps"] = f"{cfg.speed.chunk_steps * n / seconds:,.0f}"  # of this chunk
                 bar.set_postfix(postfix)
                 self.log.add(reduced)
-                self.step += cfg.chunk_steps
-                bar.update(cfg.chunk_steps)
+                self.step += cfg.speed.chunk_steps
+                bar.update(cfg.speed.chunk_steps)
                 if first_chunk:  # it compiled: time the rate and the ETA from its end
                     restart_rate(bar, self.step)
                     first_chunk = False
