@@ -32,8 +32,13 @@ def test_every_env_is_listed():
 
 @pytest.mark.parametrize("name", sorted(SIZES))
 def test_the_contract(name):
-    env = envs.make(name)
-    obs_size, act_size, horizon, dt = SIZES[name]
+    check_contract(envs.make(name), name, SIZES[name])
+
+
+def check_contract(env: envs.Env, name: str, sizes: tuple[int, int, int, float]) -> None:
+    """Every requirement of ``envs.base.Env`` on ``env``, registered as ``name`` with ``sizes``
+    (``SIZES``' columns); a new env passes it before anything trains on it."""
+    obs_size, act_size, horizon, dt = sizes
     assert (env.observation_size, env.action_size, env.max_episode_steps) == (obs_size, act_size, horizon)
     assert env.dt == pytest.approx(dt)
     assert env.describe()["name"] == name
