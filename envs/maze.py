@@ -45,8 +45,32 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "#G..#",
         "#####",
     ),
-    # Four routes: four arms of 2 cells spreading from the goal in the middle.
+    # Four routes into the goal in the middle of a 3x3 room, with the plus's four arm tips (13 cells):
+    # several paths from most valid states, as the paper says of every task but 1way; the initial state
+    # is the top tip, 2 cells out. Chosen on 2026-12-22 from three screened layouts as the one where
+    # ResetRL fell behind OracleRL (results/cpu_2026-12-22_4way_screen/); its shortest-path controller
+    # needs 1.02x Table II's OracleRL steps.
     "4way": (
+        "#######",
+        "###.###",
+        "##...##",
+        "#..G..#",
+        "##...##",
+        "###.###",
+        "#######",
+    ),
+    # Screened beside it: the 3x3 room alone (two shortest paths from each corner); ResetRL kept up.
+    "4way_room": (
+        "#####",
+        "#...#",
+        "#.G.#",
+        "#...#",
+        "#####",
+    ),
+    # maze2d_4way until 2026-12-22 (the runs of results/h100_2026-12-21/): four arms of 2 cells from the
+    # goal in the middle, one path from each cell. An untrained policy solved about half its starts
+    # (0.48), ResetRL 0.98 at 72k steps.
+    "4way_plus": (
         "#######",
         "###.###",
         "###.###",

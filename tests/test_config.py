@@ -82,3 +82,25 @@ def test_the_speed_options_are_one_section_and_their_old_top_level_keys_still_lo
     assert config_lib.from_dict(flat).speed == dataclasses.replace(cfg.speed, chunk_steps=20, devices=1)
     with pytest.raises(config_lib.ConfigError, match="speed.chunk_steps"):
         config_lib.load("tiny", ["speed.chunk_steps=0"])
+
+
+def test_a_saved_run_is_read_as_the_maze_it_trained_on(tmp_path):
+    """A run's config.json names its env as it was called then; its recorded layout says which maze
+    that is now (the plus left maze2d_4way for maze2d_4way_plus; before 2026-12-18 no layout was
+    recorded and the mazes were the _long ones)."""
+    import json
+
+    from arl_jax.run.saved import read_meta
+    from envs.maze import LAYOUTS
+
+    def env_read(layout):
+        (tmp_path / "config.json").write_text(
+            json.dumps(
+                {"config": {"env": "maze2d_4way"}, "env": {} if layout is None else {"layout": layout}}
+            )
+        )
+        return read_meta(tmp_path)["config"]["env"]
+
+    assert env_read(list(LAYOUTS["4way_plus"])) == "maze2d_4way_plus"
+    assert env_read(list(LAYOUTS["4way"])) == "maze2d_4way"
+    assert env_read(None) == "maze2d_4way_long"

@@ -6,7 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import envs
 from arl_jax.config import Config, ConfigError, from_dict, get_key, with_buffer_capacity
+from envs.maze import LAYOUTS
 
 # Keys an older run's config.json may hold that no longer exist: speed options that never changed
 # what was learned (stack_learners: the learners' stacked pass, slower on the card than the plain
@@ -52,9 +54,21 @@ def read_meta(run_dir: Path) -> dict:
     except (ValueError, KeyError, TypeError) as e:
         raise ConfigError(f"{path} is damaged ({e}); restore it, or train in a new --out") from None
     env = meta["config"].get("env", Config.env)
-    if env in RENAMED_ENVS and "layout" not in meta.get("env", {}):
+    recorded = meta.get("env", {}).get("layout") if isinstance(meta.get("env"), dict) else None
+    if env in RENAMED_ENVS and recorded is None:
         meta["config"] = {**meta["config"], "env": RENAMED_ENVS[env]}
+    elif recorded is not None and env.startswith("maze2d_"):
+        meta["config"] = {**meta["config"], "env": maze_env_of(env, recorded)}
     return meta
+
+
+def maze_env_of(env: str, recorded_layout: list[str]) -> str:
+    """The point-mass env a run recorded as ``env`` with ``recorded_layout`` trained on: ``env``, or
+    the name its layout has taken since (maze2d_4way's plus became maze2d_4way_plus on 2026-12-22)."""
+    for name, rows in LAYOUTS.items():
+        if list(rows) == list(recorded_layout) and f"maze2d_{name}" in envs.names():
+            return f"maze2d_{name}"
+    return env
 
 
 def saved_run(run_dir: Path) -> tuple[Config, Config]:
