@@ -3,8 +3,8 @@
 A folder lists its stated figures in ``claims.json``: each claim names a run (a subfolder with
 ``metrics.jsonl`` or ``metrics.jsonl.gz``, or a path relative to ``results/``), a metric, a log step
 (``last`` for the run's last), a statistic over the seeds (``mean``, ``std``, ``min``, ``max``, or
-``seed:I`` for one seed), in a run of several methods the ``method`` its rows are of, and the value
-as the README writes it, with its decimals. The check
+``seed:I`` for one seed), in a run of several methods or success-probability ranges the ``method``
+or ``range`` its rows are of, and the value as the README writes it, with its decimals. The check
 passes when every value rounds to what is written. Prints one line per claim that does not, and
 exits 1 if any.
 
@@ -40,7 +40,7 @@ def value_of(rows: list[dict], claim: dict) -> float:
         for r in rows
         if r["step"] == step
         and r.get(claim["metric"]) is not None
-        and r.get("method", claim.get("method")) == claim.get("method", r.get("method"))
+        and all(r.get(k, claim.get(k)) == claim.get(k, r.get(k)) for k in ("method", "range"))
     }
     if not at:
         raise KeyError(f"no {claim['metric']} at step {step}")
@@ -60,8 +60,9 @@ def check(folder: Path) -> list[str]:
         got = value_of(rows, claim)
         digits = claim.get("digits", 2)
         if round(got, digits) != round(float(claim["value"]), digits):
+            which = "".join(f" {claim[k]}" for k in ("method", "range") if k in claim)
             wrong.append(
-                f"{claim['run']}{' ' + claim['method'] if 'method' in claim else ''} {claim['metric']}"
+                f"{claim['run']}{which} {claim['metric']}"
                 f" {claim.get('stat', 'mean')} at {claim['step']}: "
                 f"the README says {claim['value']}, the metrics give {got:.{digits}f}"
             )
