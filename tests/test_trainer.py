@@ -95,7 +95,7 @@ def test_chunk_compiles_once(tiny_cfg):
     for _ in range(3):
         state, metrics = chunk(state)
     assert chunk._cache_size() == 1
-    assert int(state.counters.env_steps[0]) == 3 * tiny_cfg.chunk_steps
+    assert int(state.counters.env_steps[0]) == 3 * tiny_cfg.speed.chunk_steps
     assert np.isfinite(np.asarray(metrics["forward/critic_loss"])).any(axis=1).all()  # updates ran
 
 

@@ -57,7 +57,7 @@ def read_meta(run_dir: Path) -> dict:
     recorded = meta.get("env", {}).get("layout") if isinstance(meta.get("env"), dict) else None
     if env in RENAMED_ENVS and recorded is None:
         meta["config"] = {**meta["config"], "env": RENAMED_ENVS[env]}
-    elif recorded is not None and env.startswith("maze2d_"):
+    elif isinstance(recorded, list) and env.startswith("maze2d_"):
         meta["config"] = {**meta["config"], "env": maze_env_of(env, recorded)}
     return meta
 
