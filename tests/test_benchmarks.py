@@ -67,6 +67,21 @@ def test_methods_together_against_apart_and_the_method_axis(capsys):
     assert "axis cost" in out
 
 
+def test_role_layouts_compares_the_role_choices_around_the_sac_update():
+    import jax
+    import role_layouts
+
+    from arl_jax import config as config_lib
+
+    cfg = config_lib.load("tiny", [], seeds=2, warmup_steps=0)
+    rows = {r["layout"]: r for r in role_layouts.study(cfg, jax.devices("cpu")[0], steps=2)}
+    assert list(rows) == list(role_layouts.LAYOUTS)
+    alone, selected = rows["sac_update"], rows["sac_update_select_role"]
+    # Choosing the role reads both roles' learner states: more memory traffic than the update alone.
+    assert selected["cpu_bytes_per_step"] > alone["cpu_bytes_per_step"]
+    assert all(r["kernels_per_step"] > 0 for r in rows.values())
+
+
 @pytest.mark.slow  # a script of benchmarks/; about 20 s on two cores
 def test_gpu_kernels_compiles_the_training_chunk_for_a_given_device_and_counts_each_stage():
     import gpu_kernels

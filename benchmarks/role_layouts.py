@@ -1,0 +1,87 @@
+"""The acting role's SAC update and the two ways of choosing the role around it, compared without a GPU:
+the update alone, the trainer's selection (``jnp.where`` over both roles' learner states, written
+back the same way) and a stacked role axis (gather the acting learner, scatter back its slice), the
+three of ``benchmarks/breakdown.py``, each compiled for a described card (kernels per step, from
+``gpu_kernels.target_device``) and on the CPU backend (XLA's FLOPs and bytes accessed: a deviceless
+compile has no cost analysis). ``breakdown.py`` times the same three on a card.
+
+    JAX_PLATFORMS=cpu JAX_SKIP_CUDA_CONSTRAINTS_CHECK=1 python benchmarks/role_layouts.py --seeds 10
+
+Needs jax's CUDA plugin for the card's kernels (``gpu_kernels.py``'s docstring); prints one JSON row
+per layout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import breakdown  # beside this script
+import gpu_kernels
+import jax
+import jax.numpy as jnp
+
+from arl_jax import config as config_lib
+from arl_jax.algorithm.trainer import Trainer
+from arl_jax.run.host import kernels_by_kind
+
+LAYOUTS = ("sac_update", "sac_update_select_role", "sac_update_stacked_role")
+
+
+def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[dict]:
+    """One row per layout: kernels per step compiled for ``device`` (``steps`` of them scanned, as a
+    chunk is) and the CPU backend's FLOPs and bytes of one vmapped step."""
+    trainer = Trainer(cfg)
+    one = jax.eval_shape(lambda: jax.tree.map(lambda x: x[0], trainer.init_all()))
+    alternatives, parts = breakdown.parts(trainer, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), one))
+    programs = {**parts, **alternatives}
+    sharding = jax.sharding.SingleDeviceSharding(device)
+    rows = []
+    for name in LAYOUTS:
+        fn, carry = programs[name]
+        batched = jax.tree.map(lambda x: jax.ShapeDtypeStruct((cfg.seeds, *jnp.shape(x)), x.dtype), carry)
+
+        def scanned(c, fn=fn):
+            return (jax.lax.scan(lambda c, _: (jax.vmap(fn)(c), None), c, None, length=steps)[0],)
+
+        placed = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), batched)
+        kinds = kernels_by_kind(jax.jit(scanned, donate_argnums=0).lower(placed).compile().as_text())
+        cost = jax.jit(jax.vmap(fn), backend="cpu").lower(batched).compile().cost_analysis()
+        cost = cost[0] if isinstance(cost, list) else cost
+        rows.append(
+            {
+                "layout": name,
+                "target": device.device_kind,
+                "seeds": cfg.seeds,
+                "compute_dtype": cfg.speed.compute_dtype,
+                "kernels_per_step": sum(kinds.values()) / steps,
+                "cpu_flops_per_step": float(cost.get("flops", float("nan"))),
+                "cpu_bytes_per_step": float(cost.get("bytes accessed", float("nan"))),
+            }
+        )
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--config", help="config file or name in configs/ (default: the paper's sizes)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument(
+        "--target", default=os.path.join(gpu_kernels.HERE, "h100_sxm.txtpb"), help="XLA target config"
+    )
+    args = p.parse_args(argv)
+    cfg = config_lib.load(
+        args.config, args.set, seeds=args.seeds, warmup_steps=0, steps=100_000, buffer={"capacity": 1000}
+    )
+    with open(args.target) as f:
+        device = gpu_kernels.target_device(f.read())
+    for row in study(config_lib.with_concrete_dtype(cfg, "gpu"), device):
+        print(json.dumps(row), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
