@@ -77,7 +77,7 @@ def random_batch_rollout(n, steps):
     state, (finite, flipped) = run(state, jax.random.PRNGKey(3))
     print(f"random actions, {n} x {steps} steps: on its back {float(jnp.mean(flipped)):.4f} of steps")
     assert bool(jnp.all(finite)) and np.isfinite(np.asarray(state.obs)).all()
-    # Uniform random torques rarely flip the ant; the fraction is recorded in RESULTS.md.
+    # Uniform random torques rarely flip the ant (0.2% of steps: git show bb5d0fd:benchmarks/RESULTS.md).
     assert float(jnp.mean(flipped)) < 0.05
     assert bool(jnp.all(env.maze.in_free_cell(state.obs[:, :2])))
 
