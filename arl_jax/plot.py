@@ -535,6 +535,13 @@ def mark_maze(ax, grid) -> bool:
     return True
 
 
+def _span(values) -> tuple[float, float]:
+    """The first and last of a probe grid's coordinates, widened by half a unit where there is only
+    one (an env whose probes lie on a line)."""
+    low, high = float(values[0]), float(values[-1])
+    return (low - 0.5, high + 0.5) if low == high else (low, high)
+
+
 def plot_curriculum(
     run_dir: Path, meta: dict, path: Path, group: int = 0, panels: int = 4, seed: int | None = None
 ) -> bool:
@@ -557,7 +564,7 @@ def plot_curriculum(
         probs = probs.mean(axis=0) if seed is None else probs[seed]
         field = np.full(free.shape, np.nan, np.float32)
         field[free] = probs
-        extent = (xs[0], xs[-1], ys[0], ys[-1])
+        extent = (*_span(xs), *_span(ys))
         image = ax.imshow(field, origin="lower", extent=extent, vmin=0, vmax=1, cmap="viridis")
         ax.imshow(np.where(free, np.nan, 1.0), origin="lower", extent=extent, cmap="Greys", vmin=0, vmax=1.5)
         if lambda1 is not None:
