@@ -5,9 +5,9 @@ timed after a warm-up call, so its milliseconds per step compare directly with t
 (``throughput.py``). The parts: one SAC update (the acting role's), the discriminator and RND
 updates, the env step, sampling two batches, writing both buffers, and choosing one role's
 learner state per seed (``jnp.where`` over both, as the trainer does). What is left of the full
-step beyond their sum is the phase logic, the actions and fusion effects. Then two layouts of the
-role choice around the SAC update: the trainer's selection, and a stacked role axis (gather the
-acting learner, write back only its slice).
+step beyond their sum is the phase logic, the actions and fusion effects. Then three layouts of the
+role choice around the SAC update: the trainer's selection, a stacked role axis (gather the acting
+learner, write back only its slice), and acting and idle slots swapped when the role changes.
 
     python benchmarks/breakdown.py --env maze2d_1way --seeds 10
 """
@@ -114,6 +114,16 @@ def parts(trainer: Trainer, state) -> tuple[dict, dict]:
         new, _ = trainer.forward_sac.update(acting, batch_of(k_batch), k_update)
         return jax.tree.map(lambda x, v: x.at[role].set(v), agents, new), key
 
+    def swapped_update(c):
+        acting, idle, was_forward, key = c
+        pick, k_batch, k_update, key = jax.random.split(key, 4)
+        is_forward = jax.random.bernoulli(pick)
+        # The acting role's learner kept in one slot, swapped with the idle one when the role changes.
+        switch = is_forward != was_forward
+        acting, idle = select_tree(switch, idle, acting), select_tree(switch, acting, idle)
+        new, _ = trainer.forward_sac.update(acting, batch_of(k_batch), k_update)
+        return new, idle, is_forward, key
+
     key = state.key
     stacked = jax.tree.map(lambda r, f: jnp.stack([r, f]), state.reset, state.forward)
     alternatives = {
@@ -121,6 +131,8 @@ def parts(trainer: Trainer, state) -> tuple[dict, dict]:
         "sac_update_select_role": (select_and_update, (state.forward, state.reset, key)),
         # A role axis instead: gather the acting learner, scatter back only its slice.
         "sac_update_stacked_role": (stacked_update, (stacked, key)),
+        # Acting and idle slots, swapped when a seed's role changes.
+        "sac_update_swap_roles": (swapped_update, (state.forward, state.reset, jnp.bool_(True), key)),
     }
     return alternatives, {
         "sac_update": (sac, (state.forward, key)),

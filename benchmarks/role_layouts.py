@@ -1,9 +1,10 @@
-"""The acting role's SAC update and the two ways of choosing the role around it, compared without a GPU:
+"""The acting role's SAC update and the ways of choosing the role around it, compared without a GPU:
 the update alone, the trainer's selection (``jnp.where`` over both roles' learner states, written
-back the same way) and a stacked role axis (gather the acting learner, scatter back its slice), the
-three of ``benchmarks/breakdown.py``, each compiled for a described card (kernels per step, from
-``gpu_kernels.target_device``) and on the CPU backend (XLA's FLOPs and bytes accessed: a deviceless
-compile has no cost analysis). ``breakdown.py`` times the same three on a card.
+back the same way), a stacked role axis (gather the acting learner, scatter back its slice) and
+acting and idle slots swapped when the role changes, as ``benchmarks/breakdown.py`` has them. Each
+is compiled for a described card (kernels per step, from ``gpu_kernels.target_device``) and on the
+CPU backend (XLA's FLOPs and bytes accessed: a deviceless compile has no cost analysis).
+``breakdown.py`` times the same on a card.
 
     JAX_PLATFORMS=cpu JAX_SKIP_CUDA_CONSTRAINTS_CHECK=1 python benchmarks/role_layouts.py --seeds 10
 
@@ -27,7 +28,7 @@ from arl_jax import config as config_lib
 from arl_jax.algorithm.trainer import Trainer
 from arl_jax.run.host import kernels_by_kind
 
-LAYOUTS = ("sac_update", "sac_update_select_role", "sac_update_stacked_role")
+LAYOUTS = ("sac_update", "sac_update_select_role", "sac_update_stacked_role", "sac_update_swap_roles")
 
 
 def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[dict]:
@@ -38,6 +39,7 @@ def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[d
     alternatives, parts = breakdown.parts(trainer, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), one))
     programs = {**parts, **alternatives}
     sharding = jax.sharding.SingleDeviceSharding(device)
+    on_cpu = jax.sharding.SingleDeviceSharding(jax.devices("cpu")[0])
     rows = []
     for name in LAYOUTS:
         fn, carry = programs[name]
@@ -48,7 +50,8 @@ def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[d
 
         placed = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), batched)
         kinds = kernels_by_kind(jax.jit(scanned, donate_argnums=0).lower(placed).compile().as_text())
-        cost = jax.jit(jax.vmap(fn), backend="cpu").lower(batched).compile().cost_analysis()
+        batched_cpu = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=on_cpu), batched)
+        cost = jax.jit(jax.vmap(fn)).lower(batched_cpu).compile().cost_analysis()
         cost = cost[0] if isinstance(cost, list) else cost
         rows.append(
             {
