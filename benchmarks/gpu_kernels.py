@@ -62,9 +62,14 @@ def compile_chunk(cfg: config_lib.Config, device: jax.Device) -> str:
     shapes = jax.eval_shape(
         jax.vmap(trainer.init), trainer.seed_keys(), *trainer.seed_lambdas(), trainer.seed_methods()
     )
+    return chunk_program(trainer).lower(placed_on(shapes, device)).compile().as_text()
+
+
+def placed_on(shapes, device: jax.Device):
+    """``shapes`` (a pytree of ShapeDtypeStructs) placed on ``device``, to compile for it without
+    allocating anything."""
     sharding = jax.sharding.SingleDeviceSharding(device)
-    state = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), shapes)
-    return chunk_program(trainer).lower(state).compile().as_text()
+    return jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), shapes)
 
 
 def main(argv=None) -> int:

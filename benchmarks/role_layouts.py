@@ -23,6 +23,7 @@ import breakdown  # beside this script
 import gpu_kernels
 import jax
 import jax.numpy as jnp
+import throughput
 
 from arl_jax import config as config_lib
 from arl_jax.algorithm.trainer import Trainer
@@ -38,8 +39,6 @@ def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[d
     one = jax.eval_shape(lambda: jax.tree.map(lambda x: x[0], trainer.init_all()))
     alternatives, parts = breakdown.parts(trainer, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), one))
     programs = {**parts, **alternatives}
-    sharding = jax.sharding.SingleDeviceSharding(device)
-    on_cpu = jax.sharding.SingleDeviceSharding(jax.devices("cpu")[0])
     rows = []
     for name in LAYOUTS:
         fn, carry = programs[name]
@@ -48,11 +47,10 @@ def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[d
         def scanned(c, fn=fn):
             return (jax.lax.scan(lambda c, _: (jax.vmap(fn)(c), None), c, None, length=steps)[0],)
 
-        placed = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), batched)
-        kinds = kernels_by_kind(jax.jit(scanned, donate_argnums=0).lower(placed).compile().as_text())
-        batched_cpu = jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=on_cpu), batched)
-        cost = jax.jit(jax.vmap(fn)).lower(batched_cpu).compile().cost_analysis()
-        cost = cost[0] if isinstance(cost, list) else cost
+        on_device = gpu_kernels.placed_on(batched, device)
+        kinds = kernels_by_kind(jax.jit(scanned, donate_argnums=0).lower(on_device).compile().as_text())
+        on_cpu = gpu_kernels.placed_on(batched, jax.devices("cpu")[0])
+        cost = throughput.cost_of(jax.jit(jax.vmap(fn)).lower(on_cpu).compile())
         rows.append(
             {
                 "layout": name,
@@ -60,8 +58,8 @@ def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[d
                 "seeds": cfg.seeds,
                 "compute_dtype": cfg.speed.compute_dtype,
                 "kernels_per_step": sum(kinds.values()) / steps,
-                "cpu_flops_per_step": float(cost.get("flops", float("nan"))),
-                "cpu_bytes_per_step": float(cost.get("bytes accessed", float("nan"))),
+                "cpu_flops_per_step": cost["flops_per_step"],
+                "cpu_bytes_per_step": cost["bytes_per_step"],
             }
         )
     return rows

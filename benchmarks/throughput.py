@@ -153,21 +153,26 @@ class PythonLoop:
         return time.perf_counter() - t0
 
 
-def start_together(spec: str, round_name: str, timeout_s: float = 900.0):
+def together_spec(spec: str) -> tuple[str, int]:
+    """``--together DIR:N`` as (DIR, N); SystemExit in one line if it is not that."""
+    folder, _, count = spec.rpartition(":")
+    if not folder or not count.isdigit() or int(count) < 1:
+        raise SystemExit(f"throughput.py: --together is DIR:N (N copies), got {spec!r}")
+    return folder, int(count)
+
+
+def start_together(folder: str, count: int, round_name: str, timeout_s: float = 900.0):
     """For ``--together DIR:N``: a callable that marks this process ready in DIR and waits until N
     processes are, so that N copies started at once (``benchmarks/gpu.sh``'s ``timeN:`` job) time
     their chunks over the same seconds, after each has compiled. Each ``round_name`` (one seed
     count) has its own marks."""
-    folder, _, count = spec.rpartition(":")
-    if not folder or not count.isdigit() or int(count) < 1:
-        raise SystemExit(f"throughput.py: --together is DIR:N (N copies), got {spec!r}")
     folder = os.path.join(folder, round_name)
 
     def wait():
         os.makedirs(folder, exist_ok=True)
         open(os.path.join(folder, str(os.getpid())), "w").close()
         deadline = time.monotonic() + timeout_s
-        while len(os.listdir(folder)) < int(count):
+        while len(os.listdir(folder)) < count:
             if time.monotonic() > deadline:
                 marks = len(os.listdir(folder))
                 raise SystemExit(f"throughput.py: {marks} of {count} copies ready in {folder}")
@@ -181,7 +186,12 @@ def cost(cfg: config_lib.Config) -> dict:
     the scanned chunk: the analysis counts a loop's body once, whatever its trip count."""
     trainer = Trainer(cfg)
     state = jax.eval_shape(trainer.init_all)
-    compiled = jax.jit(jax.vmap(trainer.step)).lower(state).compile()
+    return cost_of(jax.jit(jax.vmap(trainer.step)).lower(state).compile())
+
+
+def cost_of(compiled) -> dict:
+    """A compiled program's FLOPs and bytes accessed, from XLA's cost analysis (NaN for a figure it
+    lacks)."""
     analysis = compiled.cost_analysis()
     analysis = analysis[0] if isinstance(analysis, list) else analysis
     return {
@@ -317,6 +327,7 @@ def main(argv=None) -> int:
     if args.methods:
         return compare_methods(args)
 
+    together = together_spec(args.together) if args.together else None
     device = jax.devices()[0]
     peaks = device_peaks() if args.floor else {}
     if peaks:
@@ -325,7 +336,7 @@ def main(argv=None) -> int:
     for n in [int(s) for s in args.seeds.split(",")]:
         cfg = benchmark_config(args, n, [])
         try:
-            ready = start_together(args.together, f"{n}seeds") if args.together else None
+            ready = start_together(*together, f"{n}seeds") if together else None
             result = measure(
                 cfg, args.repeats, args.python_loop, hlo_path=_hlo_path(args, f"{n}seeds"), ready=ready
             )
@@ -345,7 +356,7 @@ def main(argv=None) -> int:
             "command": " ".join(["python", *sys.argv]),
             "overrides": args.set,
             "xla_flags": os.environ.get("XLA_FLAGS", ""),
-            "copies_at_once": int(args.together.rpartition(":")[2]) if args.together else 1,
+            "copies_at_once": together[1] if together else 1,
             "versions": versions(),
             **result,
         }

@@ -114,7 +114,8 @@ def test_maze_scale_drives_the_ball_to_the_goal_and_says_how_long_it_took(capsys
 @pytest.mark.slow  # as the 1way's check above, for the other two Table II mazes
 @pytest.mark.parametrize("name", ["maze2d_2way", "maze2d_4way"])
 def test_each_table2_maze_is_sized_to_table2(name, capsys):
-    assert maze_scale.main(["--env", name, "--episodes", "200"]) == 0
+    # maze_scale's own 500 episodes, as the committed scale table (200 put the 4way at 1.06, not 1.02).
+    assert maze_scale.main(["--env", name]) == 0
     (row,) = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
     assert row["controller_sr"] == 1.0
     # 4way's layout is 2% over: of the three screened, the one where ResetRL fell behind OracleRL
