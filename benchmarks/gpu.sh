@@ -4,6 +4,8 @@
 #   time:ARGS    benchmarks/throughput.py ARGS, in the foreground, rows appended to throughput.txt;
 #                time@DIR:ARGS runs DIR's copy of it over DIR's code (a checkout of an earlier commit,
 #                carried: git archive COMMIT arl_jax envs benchmarks configs pyproject.toml | tar x -C DIR)
+#   py:ARGS      python3 ARGS (another benchmarks/ script, e.g. breakdown.py), in the foreground,
+#                output appended to throughput.txt
 #   timeK:ARGS   K copies of it at once (K = 2..9), each timing over the same seconds once all K have
 #                compiled (throughput.py --together), and their total: several runs sharing the card
 #   NAME=ARGS    python -m arl_jax.train --out /tmp/arl_runs/NAME ARGS, detached (setsid) so that it
@@ -55,6 +57,11 @@ for seeds, rate in sorted(total.items()):
     print(f"{len(sys.argv) - 1} copies at once, {seeds} seeds each: {rate:,.0f} seed-steps/s in total")
 PY
       rm -f "$runs"/together.*.txt ;;
+    py:*)
+      echo "== $(date -u +%FT%TZ) this tree: python3 ${job#py:}" >> "$runs/throughput.txt"
+      # shellcheck disable=SC2086
+      python3 ${job#py:} >> "$runs/throughput.txt" 2>&1
+      grep -v -i warp "$runs/throughput.txt" | tail -n 14 ;;
     time:*|time@*)
       spec=${job#time}; tree=.  # spec: ":ARGS" or "@DIR:ARGS"
       if [ "${spec:0:1}" = @ ]; then tree=${spec%%:*}; tree=${tree#@}; fi
@@ -78,7 +85,7 @@ PY
       setsid bash -c 'echo $$ > "$1.pid"; python3 -m arl_jax.train $2 --no-progress >> "$1.log" 2>&1;
         rc=$?; mkdir -p "$1"; echo $rc > "$1/rc"; echo "== exit $rc" >> "$1.log"' _ "$dir" "$args" &
       sleep 1; echo "$name: started" ;;
-    *) echo "gpu.sh: a job is time:ARGS or NAME=ARGS, got '$job'" >&2; exit 2 ;;
+    *) echo "gpu.sh: a job is time:ARGS, py:ARGS or NAME=ARGS, got '$job'" >&2; exit 2 ;;
   esac
 done
 
