@@ -7,7 +7,13 @@ updates, the env step, sampling two batches, writing both buffers, and choosing 
 learner state per seed (``jnp.where`` over both, as the trainer does). What is left of the full
 step beyond their sum is the phase logic, the actions and fusion effects. Then three layouts of the
 role choice around the SAC update: the trainer's selection, a stacked role axis (gather the acting
-learner, write back only its slice), and acting and idle slots swapped when the role changes.
+learner, write back only its slice), acting and idle slots swapped when the role changes (a select
+every step, under vmap), and the same slots swapped only on steps where some seed's role changed
+(a loop run once or not at all over the whole batch, outside the vmap, so that the other steps
+copy nothing). How
+often a role changes is set by ``--switch-every``: the default, 470 steps, is half a cycle of ours
+on maze2d_1way at the paper's settings (500-step trials, reset phases of 440 steps a trial on
+average after 200k steps, results/h200_2026-12-21_table2/t2_1way).
 
     python benchmarks/breakdown.py --env maze2d_1way --seeds 10
 """
@@ -39,9 +45,14 @@ def _time(fn, carry, chunk: int, repeats: int) -> dict:
     return {"compile_s": compile_s, "step_ms": 1e3 * median(times) / chunk}
 
 
-def parts(trainer: Trainer, state) -> tuple[dict, dict]:
-    """Two dicts name -> (per-seed function carry -> carry, its per-seed carry): layouts of the role
-    choice compared with the SAC update alone, and the parts of the step."""
+SWITCH_EVERY = 470  # mean steps between a seed's role changes: see the module's docstring
+
+
+def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[dict, dict]:
+    """Two dicts name -> (function of the seeds' batched carry -> carry, one seed's carry, which the
+    caller broadcasts over the seeds): layouts of the role choice compared with the SAC update
+    alone, and the parts of the step. A seed's role changes with probability ``1 / switch_every``
+    a step."""
     cfg, env = trainer.cfg, trainer.env
     b = cfg.batch_size
 
@@ -114,10 +125,13 @@ def parts(trainer: Trainer, state) -> tuple[dict, dict]:
         new, _ = trainer.forward_sac.update(acting, batch_of(k_batch), k_update)
         return jax.tree.map(lambda x, v: x.at[role].set(v), agents, new), key
 
+    def next_role(was_forward, key):
+        return was_forward ^ jax.random.bernoulli(key, 1.0 / switch_every)
+
     def swapped_update(c):
         acting, idle, was_forward, key = c
         pick, k_batch, k_update, key = jax.random.split(key, 4)
-        is_forward = jax.random.bernoulli(pick)
+        is_forward = next_role(was_forward, pick)
         # The acting role's learner kept in one slot, swapped with the idle one when the role changes.
         switch = is_forward != was_forward
         acting, idle = select_tree(switch, idle, acting), select_tree(switch, acting, idle)
@@ -125,25 +139,66 @@ def parts(trainer: Trainer, state) -> tuple[dict, dict]:
         return new, idle, is_forward, key
 
     key = state.key
+    swap_slots = (state.forward, state.reset, jnp.bool_(True), key)
     stacked = jax.tree.map(lambda r, f: jnp.stack([r, f]), state.reset, state.forward)
+    v = jax.vmap
     alternatives = {
         # The trainer's layout: both roles' learners apart, the acting one picked and written back.
-        "sac_update_select_role": (select_and_update, (state.forward, state.reset, key)),
+        "sac_update_select_role": (v(select_and_update), (state.forward, state.reset, key)),
         # A role axis instead: gather the acting learner, scatter back only its slice.
-        "sac_update_stacked_role": (stacked_update, (stacked, key)),
+        "sac_update_stacked_role": (v(stacked_update), (stacked, key)),
         # Acting and idle slots, swapped when a seed's role changes.
-        "sac_update_swap_roles": (swapped_update, (state.forward, state.reset, jnp.bool_(True), key)),
+        "sac_update_swap_roles": (v(swapped_update), swap_slots),
+        # The same slots, swapped only on the steps where some seed's role changed.
+        "sac_update_swap_when_switched": (swap_when_switched(trainer, switch_every), swap_slots),
     }
     return alternatives, {
-        "sac_update": (sac, (state.forward, key)),
-        "disc_update": (disc, (state.disc, key)),
-        "rnd_update": (rnd, (state.rnd, key)),
-        "env_step": (env_step, (state.env, key)),
-        "sample_2_batches": (sample, ((state.forward_buffer, state.reset_buffer), jnp.float32(0), key)),
-        "write_2_buffers": (write, ((state.forward_buffer, state.reset_buffer), key)),
-        "select_role": (select, (state.forward, state.reset, key)),
-        "full_step": (lambda s: trainer.step(s)[0], state),
+        "sac_update": (v(sac), (state.forward, key)),
+        "disc_update": (v(disc), (state.disc, key)),
+        "rnd_update": (v(rnd), (state.rnd, key)),
+        "env_step": (v(env_step), (state.env, key)),
+        "sample_2_batches": (v(sample), ((state.forward_buffer, state.reset_buffer), jnp.float32(0), key)),
+        "write_2_buffers": (v(write), ((state.forward_buffer, state.reset_buffer), key)),
+        "select_role": (v(select), (state.forward, state.reset, key)),
+        "full_step": (v(lambda s: trainer.step(s)[0]), state),
     }
+
+
+def swap_when_switched(trainer: Trainer, switch_every: int):
+    """The acting/idle slots of every seed, swapped (by a select per seed) only on steps where some
+    seed's role changed, in a ``lax.while_loop`` run once or not at all, then the acting slot
+    updated: a function of the batched carry (acting,
+    idle, was_forward, key), each with a leading seed axis, not vmapped by the caller."""
+    b = trainer.cfg.batch_size
+    obs_size, action_size = trainer.env.observation_size, trainer.env.action_size
+
+    def update(acting, key):
+        k_batch, k_update = jax.random.split(key)
+        obs = jax.random.normal(k_batch, (b, obs_size))
+        action = jnp.tanh(obs[:, :1]) * jnp.ones((b, action_size))
+        batch = Transition(obs, action, jnp.zeros(b), obs, jnp.zeros(b))
+        return trainer.forward_sac.update(acting, batch, k_update)[0]
+
+    def step(c):
+        acting, idle, was_forward, key = c
+        own = jax.vmap(jax.random.fold_in)(key, jnp.arange(key.shape[0]))
+        keys = jax.vmap(lambda k: jax.random.split(k, 3))(own)
+        is_forward = was_forward ^ jax.vmap(lambda k: jax.random.bernoulli(k, 1.0 / switch_every))(keys[:, 0])
+        switch = is_forward != was_forward
+
+        def swap(slots):
+            acting, idle = slots
+            per_seed = jax.vmap(select_tree)
+            return per_seed(switch, idle, acting), per_seed(switch, acting, idle)
+
+        # A loop run once or not at all, not lax.cond: XLA copies every leaf in a cond's
+        # pass-through branch, while a loop's carry stays in place.
+        acting, idle, _ = jax.lax.while_loop(
+            lambda c: c[2], lambda c: (*swap(c[:2]), False), (acting, idle, jnp.any(switch))
+        )
+        return jax.vmap(update)(acting, keys[:, 1]), idle, is_forward, keys[:, 2]
+
+    return step
 
 
 def main(argv=None) -> int:
@@ -155,7 +210,12 @@ def main(argv=None) -> int:
     p.add_argument("--capacity", type=int, default=100_000, help="buffer capacity per seed and role")
     p.add_argument("--config", help="config file or name in configs/ (default: the paper's sizes)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument(
+        "--switch-every", type=int, default=SWITCH_EVERY, help="mean steps between a seed's role changes"
+    )
     args = p.parse_args(argv)
+    if args.switch_every < 1:
+        p.error(f"--switch-every must be at least 1, got {args.switch_every}")
     cfg = config_lib.load(
         args.config,
         args.set,
@@ -176,10 +236,10 @@ def main(argv=None) -> int:
         reset_buffer=state.reset_buffer.replace(size=jnp.full_like(state.reset_buffer.size, half)),
     )
     rows, alt_rows = [], []
-    alternatives, step_parts = parts(trainer, jax.tree.map(lambda x: x[0], state))
+    alternatives, step_parts = parts(trainer, jax.tree.map(lambda x: x[0], state), args.switch_every)
     for name, (fn, carry) in [*step_parts.items(), *alternatives.items()]:
         batched = jax.tree.map(lambda x: jnp.broadcast_to(x, (args.seeds, *jnp.shape(x))).copy(), carry)
-        result = _time(jax.vmap(fn), batched, args.chunk, args.repeats)
+        result = _time(fn, batched, args.chunk, args.repeats)
         row = {
             "benchmark": "step_breakdown",
             "part": name,
@@ -203,7 +263,7 @@ def main(argv=None) -> int:
     alone = rows[0]["step_ms"]
     print("\nthe acting role's SAC update with its role choice, against the update alone:")
     for r in alt_rows:
-        print(f"{r['part']:>24} {r['step_ms']:>9.3f} ms  (+{r['step_ms'] - alone:.3f} ms)")
+        print(f"{r['part']:>30} {r['step_ms']:>9.3f} ms  (+{r['step_ms'] - alone:.3f} ms)")
     return 0
 
 

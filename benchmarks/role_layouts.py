@@ -29,12 +29,15 @@ from arl_jax import config as config_lib
 from arl_jax.algorithm.trainer import Trainer
 from arl_jax.run.host import kernels_by_kind
 
+# Not breakdown.py's sac_update_swap_when_switched: its swap sits in a loop run on a few steps in a
+# hundred, and a static count (kernels in the HLO, XLA's cost analysis) counts the loop's body as
+# run on every step. Only a card's time weighs it.
 LAYOUTS = ("sac_update", "sac_update_select_role", "sac_update_stacked_role", "sac_update_swap_roles")
 
 
 def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[dict]:
     """One row per layout: kernels per step compiled for ``device`` (``steps`` of them scanned, as a
-    chunk is) and the CPU backend's FLOPs and bytes of one vmapped step."""
+    chunk is) and the CPU backend's FLOPs and bytes of one step of the seeds."""
     trainer = Trainer(cfg)
     one = jax.eval_shape(lambda: jax.tree.map(lambda x: x[0], trainer.init_all()))
     alternatives, parts = breakdown.parts(trainer, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), one))
@@ -45,12 +48,12 @@ def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[d
         batched = jax.tree.map(lambda x: jax.ShapeDtypeStruct((cfg.seeds, *jnp.shape(x)), x.dtype), carry)
 
         def scanned(c, fn=fn):
-            return (jax.lax.scan(lambda c, _: (jax.vmap(fn)(c), None), c, None, length=steps)[0],)
+            return (jax.lax.scan(lambda c, _: (fn(c), None), c, None, length=steps)[0],)
 
         on_device = gpu_kernels.placed_on(batched, device)
         kinds = kernels_by_kind(jax.jit(scanned, donate_argnums=0).lower(on_device).compile().as_text())
         on_cpu = gpu_kernels.placed_on(batched, jax.devices("cpu")[0])
-        cost = throughput.cost_of(jax.jit(jax.vmap(fn)).lower(on_cpu).compile())
+        cost = throughput.cost_of(jax.jit(fn).lower(on_cpu).compile())
         rows.append(
             {
                 "layout": name,

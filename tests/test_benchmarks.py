@@ -45,7 +45,12 @@ def test_breakdown_times_every_part_and_every_role_layout(capsys):
     assert breakdown.main(argv) == 0
     out = capsys.readouterr().out
     rows = {r["part"]: r for r in (json.loads(line) for line in out.splitlines() if line.startswith("{"))}
-    layouts = {"sac_update_select_role", "sac_update_stacked_role", "sac_update_swap_roles"}
+    layouts = {
+        "sac_update_select_role",
+        "sac_update_stacked_role",
+        "sac_update_swap_roles",
+        "sac_update_swap_when_switched",
+    }
     assert {"sac_update", "env_step", "select_role", "full_step", *layouts} <= set(rows)
     assert all(r["step_ms"] > 0 and r["seeds"] == 2 for r in rows.values())
     assert "rest (logic, fusion)" in out
