@@ -22,12 +22,13 @@ import os
 import re
 import sys
 import time
+from unittest import mock
 
 import jax
 
 from arl_jax import config as config_lib
 from arl_jax import scopes
-from arl_jax.algorithm.trainer import Trainer
+from arl_jax.algorithm.trainer import RoleSlots, Trainer
 from arl_jax.run.host import (
     check_memory,
     compile_and_time,
@@ -182,11 +183,24 @@ def start_together(folder: str, count: int, round_name: str, timeout_s: float = 
 
 
 def cost(cfg: config_lib.Config) -> dict:
-    """XLA's cost analysis of one env step of all seeds: FLOPs and bytes accessed. One step, not
-    the scanned chunk: the analysis counts a loop's body once, whatever its trip count."""
+    """XLA's cost analysis of one env step of all seeds as a chunk runs it
+    (``Trainer.chunk_step``): FLOPs and bytes accessed. One step, not the scanned chunk: the
+    analysis counts a loop's body once, whatever its trip count, and so counts
+    ``speed.role_slots``' swap of the two roles' slots, a loop run only on the steps where some
+    seed's role changes, as if it ran on every step; with role slots the row adds
+    ``bytes_without_role_change_per_step``, the same step compiled with the swap left out: what a
+    step on which no seed's role changes accesses."""
     trainer = Trainer(cfg)
-    state = jax.eval_shape(trainer.init_all)
-    return cost_of(jax.jit(jax.vmap(trainer.step)).lower(state).compile())
+    carry = jax.eval_shape(lambda: jax.vmap(trainer.chunk_carry)(trainer.init_all()))
+
+    def analysed():
+        return cost_of(jax.jit(jax.vmap(trainer.chunk_step)).lower(carry).compile())
+
+    row = analysed()
+    if trainer.role_slots:
+        with mock.patch.object(RoleSlots, "acting_as", lambda slots, forward_now: slots):
+            row["bytes_without_role_change_per_step"] = analysed()["bytes_per_step"]
+    return row
 
 
 def cost_of(compiled) -> dict:

@@ -151,7 +151,7 @@ def test_a_state_that_cannot_fit_is_refused_naming_what_does_not_fit(monkeypatch
     host.check_memory(Trainer(config_lib.load("tiny")), device)  # what fits passes
 
 
-def test_stacked_roles_and_an_unrolled_loop_equal_the_plain_step():
+def test_stacked_roles_role_slots_and_an_unrolled_loop_equal_the_plain_step():
     # A band the untrained C (about 0.5) misses: the reset role acts too within these 100 steps.
     band = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9"]
     stacked = Trainer(config_lib.load("tiny", band))
@@ -170,6 +170,15 @@ def test_stacked_roles_and_an_unrolled_loop_equal_the_plain_step():
     assert max(jax.tree.leaves(moved)) > 1e-4
     # Different sizes per role: both are updated.
     assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).stack_roles
+
+    # Role slots: the acting role's state updated where it lies, the slots traded when the role
+    # changes (some seeds change roles within these 100 steps, others never do).
+    slotted = Trainer(config_lib.load("tiny", [*band, "speed.role_slots=true"]))
+    assert slotted.role_slots and not stacked.role_slots
+    s, metrics_s = jax.jit(jax.vmap(slotted.chunk))(init)
+    chex.assert_trees_all_equal(a.counters, s.counters)
+    chex.assert_trees_all_close(a, s, rtol=1e-4, atol=1e-5)
+    chex.assert_trees_all_close(metrics_a, metrics_s, rtol=1e-4, atol=1e-5)
 
     # scan_unroll is a speed option: the same steps, so the same trials and states (XLA may fuse
     # across the unrolled steps, which moves the last float bits).
@@ -218,3 +227,19 @@ def test_an_older_runs_config_with_retired_keys_still_loads(tmp_path):
     meta["derived"] = {"buffer_capacity": 1_000_000}
     (tmp_path / "config.json").write_text(json.dumps(meta))
     assert saved_run(tmp_path)[0] == config_lib.Config()
+
+
+@pytest.mark.slow  # two compiles of a four-seed program, about 80 s on two cores
+def test_role_slots_equal_the_selection_where_seeds_change_roles_apart():
+    # LNT beside ours: LNT's rule reads the reset critic in every phase, and its seeds abort
+    # trials at their own steps, so the seeds' roles change apart.
+    args = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9", "sweep_method=ours,lnt"]
+    selected = Trainer(config_lib.load("tiny", args))
+    slotted = Trainer(config_lib.load("tiny", [*args, "speed.role_slots=true"]))
+    init = selected.init_all()
+    a, metrics_a = jax.jit(jax.vmap(selected.chunk))(init)
+    b, metrics_b = jax.jit(jax.vmap(slotted.chunk))(init)
+    assert len(set(a.counters.reset_steps.tolist())) > 1
+    chex.assert_trees_all_equal(a.counters, b.counters)
+    chex.assert_trees_all_close(a, b, rtol=1e-4, atol=1e-5)
+    chex.assert_trees_all_close(metrics_a, metrics_b, rtol=1e-4, atol=1e-5)

@@ -84,6 +84,48 @@ class TrainState:
 
 
 @struct.dataclass
+class RoleSlots:
+    """Both roles' SAC states held as the acting role's and the idle role's, through a chunk
+    (``speed.role_slots``): the step updates ``acting`` where it lies, and the two trade places
+    only on the steps where the role changes, instead of the acting role's state being chosen and
+    written back every step."""
+
+    acting: SACState
+    idle: SACState
+    acting_is_forward: jax.Array  # () bool
+
+    @classmethod
+    def of(cls, forward: SACState, reset: SACState, acting_is_forward: jax.Array) -> RoleSlots:
+        return cls(
+            select_tree(acting_is_forward, forward, reset),
+            select_tree(acting_is_forward, reset, forward),
+            acting_is_forward,
+        )
+
+    @property
+    def forward(self) -> SACState:
+        return select_tree(self.acting_is_forward, self.acting, self.idle)
+
+    @property
+    def reset(self) -> SACState:
+        return select_tree(self.acting_is_forward, self.idle, self.acting)
+
+    def acting_as(self, forward_now: jax.Array) -> RoleSlots:
+        """The slots with ``forward_now``'s role acting. A loop run once or not at all, not a select
+        or ``lax.cond``: under vmap it runs only on the steps where some seed's role changed, and a
+        loop's carry stays in place (a cond's pass-through branch copies every leaf)."""
+
+        def swap(carry):
+            slots, _ = carry
+            return slots.replace(
+                acting=slots.idle, idle=slots.acting, acting_is_forward=~slots.acting_is_forward
+            ), False
+
+        pending = forward_now != self.acting_is_forward
+        return jax.lax.while_loop(lambda carry: carry[1], swap, (self, pending))[0]
+
+
+@struct.dataclass
 class StepKeys:
     """One step's random keys, split once from the seed's key."""
 
@@ -207,6 +249,7 @@ class Trainer:
             cfg.forward.adam_b1,
             cfg.forward.adam_b2,
         ) == (cfg.reset.hidden_sizes, cfg.reset.adam_b1, cfg.reset.adam_b2)
+        self.role_slots = self.stack_roles and cfg.speed.role_slots
 
     @property
     def n_seeds(self) -> int:
@@ -296,6 +339,12 @@ class Trainer:
 
     def step(self, state: TrainState) -> tuple[TrainState, dict]:
         """One env step of the method's curriculum (Algorithm 1 for ``ours``) for one seed."""
+        new_state, metrics, _ = self._step(state, None)
+        return new_state, metrics
+
+    def _step(self, state: TrainState, slots: RoleSlots | None) -> tuple[TrainState, dict, RoleSlots | None]:
+        """:meth:`step`; with ``slots``, both roles' SAC states are read from and updated in them
+        (``state.forward`` and ``.reset`` are their views, and the state returned has neither)."""
         keys = StepKeys.split(state.key)
         actions = self.choose_actions(state, keys)
         phase = self.decide_phase(state, actions)
@@ -303,9 +352,12 @@ class Trainer:
         written = self.write_buffers(state, actions, phase, moved)
         trial, written = self.end_trial(state, phase, moved, written)
         env_state, curriculum, counters = self.apply_resets(state, keys, phase, moved, written, trial)
-        learned, learner_metrics = self.update_learners(state, keys, actions, phase, written, trial)
+        learned, learner_metrics, slots = self.update_learners(
+            state, keys, actions, phase, written, trial, slots
+        )
         new_state = learned.replace(env=env_state, curriculum=curriculum, counters=counters, key=keys.carry)
-        return new_state, {**learner_metrics, **self.step_metrics(state, phase, moved, written, trial)}
+        metrics = {**learner_metrics, **self.step_metrics(state, phase, moved, written, trial)}
+        return new_state, metrics, slots
 
     @step_scope("choose_actions")
     def choose_actions(self, state: TrainState, keys: StepKeys) -> Actions:
@@ -472,10 +524,12 @@ class Trainer:
         phase: Phase,
         written: Written,
         trial: TrialEnd,
-    ) -> tuple[TrainState, dict]:
+        slots: RoleSlots | None = None,
+    ) -> tuple[TrainState, dict, RoleSlots | None]:
         """One gradient step for the role that acted (Algorithm 1, lines 14-15 and 21-24): the
         forward SAC and the discriminator after a forward step, the reset SAC and RND after a
-        reset step; nothing during the warm-up."""
+        reset step; nothing during the warm-up. With ``slots``, the SAC update is made in them
+        and the state returned has no ``forward`` or ``reset``."""
         cfg, forward_now = self.cfg, phase.forward_now
         forward_buffer, reset_buffer = written.forward_buffer, written.reset_buffer
         learning = ~actions.warm
@@ -486,15 +540,25 @@ class Trainer:
         reset_batch, _ = buffer_lib.sample(reset_buffer, keys.reset_batch, cfg.batch_size)
         disc_batch = self._disc_batch(keys, phase, trial, written, forward_batch, labels)
         new_disc, disc_metrics = self.disc.update(state.disc, *disc_batch)
-        (new_forward, forward_metrics), (new_reset, reset_metrics) = self._update_policies(
-            state, keys, forward_now, forward_batch, reset_batch
-        )
+        if slots is None:
+            (new_forward, forward_metrics), (new_reset, reset_metrics) = self._update_policies(
+                state, keys, forward_now, forward_batch, reset_batch
+            )
+            forward = select_tree(update_forward, new_forward, state.forward)
+            reset = select_tree(update_reset, new_reset, state.reset)
+        else:
+            slots = slots.acting_as(forward_now)
+            _, batch, key, hyper = self._acting_role(state, keys, forward_now, forward_batch, reset_batch)
+            new, forward_metrics = self.forward_sac.update(slots.acting, batch, key, hyper)
+            slots = slots.replace(acting=select_tree(update_forward | update_reset, new, slots.acting))
+            forward = reset = None
+            reset_metrics = forward_metrics
         new_rnd, rnd_metrics = self.rnd.update(written.rnd, reset_batch.next_obs)
         # Each seed is in its own phase, and one compiled step serves them all: every update is
         # computed, and select_tree keeps only those of the role that acted (the rest are discarded).
         learned = state.replace(
-            forward=select_tree(update_forward, new_forward, state.forward),
-            reset=select_tree(update_reset, new_reset, state.reset),
+            forward=forward,
+            reset=reset,
             rnd=select_tree(update_reset, new_rnd, written.rnd),
             disc=select_tree(update_forward, new_disc, state.disc),
             forward_buffer=forward_buffer,
@@ -506,7 +570,7 @@ class Trainer:
             **_masked(rnd_metrics, "rnd", update_reset),
             **_masked(disc_metrics, "disc", update_forward),
         }
-        return learned, metrics
+        return learned, metrics, slots
 
     def _disc_batch(
         self, keys: StepKeys, phase: Phase, trial: TrialEnd, written: Written, forward_batch, labels
@@ -604,16 +668,41 @@ class Trainer:
         """``cfg.speed.chunk_steps`` steps of one seed; metrics (float32) stacked ``[chunk_steps]``."""
         names: list[str] = []
 
-        def body(s, _):
-            s, metrics = self.step(s)
+        def body(carry, _):
+            carry, metrics = self.chunk_step(carry)
             names[:] = metrics
             # One row per step: the scan writes each output with its own kernel, one per metric.
-            return s, jnp.stack([metrics[k].astype(jnp.float32) for k in names])
+            return carry, jnp.stack([metrics[k].astype(jnp.float32) for k in names])
 
-        state, rows = jax.lax.scan(
-            body, state, None, length=self.cfg.speed.chunk_steps, unroll=self.cfg.speed.scan_unroll
+        carry, rows = jax.lax.scan(
+            body,
+            self.chunk_carry(state),
+            None,
+            length=self.cfg.speed.chunk_steps,
+            unroll=self.cfg.speed.scan_unroll,
         )
-        return state, {k: rows[:, i] for i, k in enumerate(names)}
+        return self.chunk_state(carry), {k: rows[:, i] for i, k in enumerate(names)}
+
+    def chunk_carry(self, state: TrainState) -> tuple[TrainState, RoleSlots | None]:
+        """What a chunk's loop carries: the state, or with ``speed.role_slots`` the state without
+        its two SAC states and those in :class:`RoleSlots`."""
+        if not self.role_slots:
+            return state, None
+        slots = RoleSlots.of(state.forward, state.reset, state.curriculum.phase == FORWARD)
+        return state.replace(forward=None, reset=None), slots
+
+    def chunk_state(self, carry: tuple[TrainState, RoleSlots | None]) -> TrainState:
+        """The state a chunk's loop carry holds (the inverse of :meth:`chunk_carry`)."""
+        state, slots = carry
+        return state if slots is None else state.replace(forward=slots.forward, reset=slots.reset)
+
+    def chunk_step(self, carry: tuple[TrainState, RoleSlots | None]) -> tuple[tuple, dict]:
+        """:meth:`step` on a chunk's loop carry."""
+        state, slots = carry
+        if slots is not None:
+            state = state.replace(forward=slots.forward, reset=slots.reset)
+        state, metrics, slots = self._step(state, slots)
+        return (state, slots), metrics
 
     def evaluate(self, state: TrainState, key: jax.Array, episodes: int | None = None) -> dict:
         """AS and SR of one seed's deterministic forward policy over ``episodes`` (default
