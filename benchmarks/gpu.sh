@@ -3,7 +3,8 @@
 # MPS started or, if running, kept), then runs its jobs, each an argument:
 #   time:ARGS    benchmarks/throughput.py ARGS, in the foreground, rows appended to throughput.txt;
 #                time@DIR:ARGS runs DIR's copy of it over DIR's code (a checkout of an earlier commit,
-#                carried: git archive COMMIT arl_jax envs benchmarks configs pyproject.toml | tar x -C DIR)
+#                carried: git archive COMMIT arl_jax envs benchmarks configs pyproject.toml | tar x -C DIR);
+#                ARGS may begin with NAME=VALUE words, its environment (time:XLA_FLAGS=--flag --seeds 10)
 #   py:ARGS      python3 ARGS (another benchmarks/ script, e.g. breakdown.py), in the foreground,
 #                output appended to throughput.txt
 #   timeK:ARGS   K copies of it at once (K = 2..9), each timing over the same seconds once all K have
@@ -68,8 +69,12 @@ PY
       tree=$(cd "$tree" && pwd); args=${spec#*:}
       label=$(cat "$tree/.commit" 2>/dev/null || echo "this tree")
       echo "== $(date -u +%FT%TZ) $label: throughput.py $args" >> "$runs/throughput.txt"
-      # shellcheck disable=SC2086
-      (cd "$tree" && PYTHONPATH=/tmp/site:$tree python3 benchmarks/throughput.py $args) >> "$runs/throughput.txt" 2>&1
+      read -ra words <<< "$args"; assigns=()  # leading NAME=VALUE words: its environment
+      while [ ${#words[@]} -gt 0 ] && [[ ${words[0]} =~ ^[A-Z_][A-Z0-9_]*= ]]; do
+        assigns+=("${words[0]}"); words=("${words[@]:1}")
+      done
+      (cd "$tree" && env PYTHONPATH="/tmp/site:$tree" "${assigns[@]}" python3 benchmarks/throughput.py "${words[@]}") \
+        >> "$runs/throughput.txt" 2>&1
       grep -v '^{' "$runs/throughput.txt" | grep -v -i warp | tail -n 6 ;;
     *=*)
       name=${job%%=*}; dir=$runs/$name; names+=("$name")
