@@ -8,9 +8,9 @@ learner state per seed (``jnp.where`` over both, as the trainer does). What is l
 step beyond their sum is the phase logic, the actions and fusion effects. Then three layouts of the
 role choice around the SAC update: the trainer's selection, a stacked role axis (gather the acting
 learner, write back only its slice), acting and idle slots swapped when the role changes (a select
-every step, under vmap), and the same slots swapped only on steps where some seed's role changed
-(a loop run once or not at all over the whole batch, outside the vmap, so that the other steps
-copy nothing). How
+every step, under vmap), and the trainer's role slots (``speed.role_slots``): the same slots
+swapped only on steps where some seed's role changed (a loop that, vmapped, runs once or not at
+all over the whole batch, so that the other steps copy nothing). How
 often a role changes is set by ``--switch-every``: the default, 470 steps, is half a cycle of ours
 on maze2d_1way at the paper's settings (500-step trials, reset phases of 440 steps a trial on
 average after 200k steps, results/h200_2026-12-21_table2/t2_1way).
@@ -29,7 +29,7 @@ import jax.numpy as jnp
 
 from arl_jax import config as config_lib
 from arl_jax.algorithm import buffer as buffer_lib
-from arl_jax.algorithm.trainer import Trainer
+from arl_jax.algorithm.trainer import RoleSlots, Trainer
 from arl_jax.learners.sac import Transition
 from arl_jax.run.host import compile_and_time, median, versions
 from arl_jax.trees import select_tree
@@ -139,7 +139,6 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
         return new, idle, is_forward, key
 
     key = state.key
-    swap_slots = (state.forward, state.reset, jnp.bool_(True), key)
     stacked = jax.tree.map(lambda r, f: jnp.stack([r, f]), state.reset, state.forward)
     v = jax.vmap
     alternatives = {
@@ -148,9 +147,12 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
         # A role axis instead: gather the acting learner, scatter back only its slice.
         "sac_update_stacked_role": (v(stacked_update), (stacked, key)),
         # Acting and idle slots, swapped when a seed's role changes.
-        "sac_update_swap_roles": (v(swapped_update), swap_slots),
+        "sac_update_swap_roles": (v(swapped_update), (state.forward, state.reset, jnp.bool_(True), key)),
         # The same slots, swapped only on the steps where some seed's role changed.
-        "sac_update_swap_when_switched": (swap_when_switched(trainer, switch_every), swap_slots),
+        "sac_update_swap_when_switched": (
+            swap_when_switched(trainer, switch_every),
+            (RoleSlots(state.forward, state.reset, jnp.bool_(True)), key),
+        ),
     }
     return alternatives, {
         "sac_update": (v(sac), (state.forward, key)),
@@ -165,38 +167,27 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
 
 
 def swap_when_switched(trainer: Trainer, switch_every: int):
-    """The acting/idle slots of every seed, swapped (by a select per seed) only on steps where some
-    seed's role changed, in a ``lax.while_loop`` run once or not at all, then the acting slot
-    updated: a function of the batched carry (acting,
-    idle, was_forward, key), each with a leading seed axis, not vmapped by the caller."""
+    """The trainer's role slots (``speed.role_slots``, :class:`RoleSlots`): every seed's acting and
+    idle SAC states traded only on the steps where some seed's role changed, then the acting one
+    updated. A function of the seeds' batched carry (slots, key). Each seed draws from its own
+    stream (the key folded with its index), so that seeds change roles apart even where the caller
+    gave them one key."""
     b = trainer.cfg.batch_size
     obs_size, action_size = trainer.env.observation_size, trainer.env.action_size
 
-    def update(acting, key):
-        k_batch, k_update = jax.random.split(key)
+    def one_seed(slots: RoleSlots, key):
+        k_role, k_batch, k_update = jax.random.split(key, 3)
+        slots = slots.acting_as(slots.acting_is_forward ^ jax.random.bernoulli(k_role, 1.0 / switch_every))
         obs = jax.random.normal(k_batch, (b, obs_size))
         action = jnp.tanh(obs[:, :1]) * jnp.ones((b, action_size))
         batch = Transition(obs, action, jnp.zeros(b), obs, jnp.zeros(b))
-        return trainer.forward_sac.update(acting, batch, k_update)[0]
+        return slots.replace(acting=trainer.forward_sac.update(slots.acting, batch, k_update)[0])
 
     def step(c):
-        acting, idle, was_forward, key = c
+        slots, key = c
         own = jax.vmap(jax.random.fold_in)(key, jnp.arange(key.shape[0]))
-        keys = jax.vmap(lambda k: jax.random.split(k, 3))(own)
-        is_forward = was_forward ^ jax.vmap(lambda k: jax.random.bernoulli(k, 1.0 / switch_every))(keys[:, 0])
-        switch = is_forward != was_forward
-
-        def swap(slots):
-            acting, idle = slots
-            per_seed = jax.vmap(select_tree)
-            return per_seed(switch, idle, acting), per_seed(switch, acting, idle)
-
-        # A loop run once or not at all, not lax.cond: XLA copies every leaf in a cond's
-        # pass-through branch, while a loop's carry stays in place.
-        acting, idle, _ = jax.lax.while_loop(
-            lambda c: c[2], lambda c: (*swap(c[:2]), False), (acting, idle, jnp.any(switch))
-        )
-        return jax.vmap(update)(acting, keys[:, 1]), idle, is_forward, keys[:, 2]
+        keys = jax.vmap(jax.random.split)(own)
+        return jax.vmap(one_seed)(slots, keys[:, 0]), keys[:, 1]
 
     return step
 
