@@ -76,9 +76,8 @@ def test_the_speed_options_are_one_section_and_their_old_top_level_keys_still_lo
     # A --set, a keyword and a config.json of a run from before the section, by the old names.
     old = config_lib.load("tiny", ["chunk_steps=50", "compute_dtype=bfloat16"], stack_roles=False)
     assert (old.speed.chunk_steps, old.speed.compute_dtype, old.speed.stack_roles) == (50, "bfloat16", False)
-    flat = (
-        {k: v for k, v in saved.items() if k != "speed"} | saved["speed"] | {"chunk_steps": 20, "devices": 1}
-    )
+    moved = {k: v for k, v in saved["speed"].items() if k in config_lib.MOVED_KEYS}
+    flat = {k: v for k, v in saved.items() if k != "speed"} | moved | {"chunk_steps": 20, "devices": 1}
     assert config_lib.from_dict(flat).speed == dataclasses.replace(cfg.speed, chunk_steps=20, devices=1)
     with pytest.raises(config_lib.ConfigError, match="speed.chunk_steps"):
         config_lib.load("tiny", ["speed.chunk_steps=0"])
