@@ -9,7 +9,8 @@ CPU backend (XLA's FLOPs and bytes accessed: a deviceless compile has no cost an
     JAX_PLATFORMS=cpu JAX_SKIP_CUDA_CONSTRAINTS_CHECK=1 python benchmarks/role_layouts.py --seeds 10
 
 Needs jax's CUDA plugin for the card's kernels (``gpu_kernels.py``'s docstring); prints one JSON row
-per layout.
+per layout, then one row (``role_slot_swap_copies``) that counts the copies in the trainer's trade of
+the role slots (``speed.role_slots``) against the same trade as a ``lax.cond``.
 """
 
 from __future__ import annotations
@@ -26,8 +27,9 @@ import jax.numpy as jnp
 import throughput
 
 from arl_jax import config as config_lib
-from arl_jax.algorithm.trainer import Trainer
+from arl_jax.algorithm.trainer import RoleSlots, Trainer
 from arl_jax.run.host import kernels_by_kind
+from arl_jax.trees import select_tree
 
 # Not breakdown.py's sac_update_swap_when_switched: its swap sits in a loop run on a few steps in a
 # hundred, and a static count (kernels in the HLO, XLA's cost analysis) counts the loop's body as
@@ -68,6 +70,43 @@ def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[d
     return rows
 
 
+def swap_copies(cfg: config_lib.Config, device: jax.Device) -> dict:
+    """Copy instructions in the program that trades every seed's role slots where its role changed,
+    compiled for ``device``: as the trainer does it (``RoleSlots.acting_as``, a loop that runs
+    once or not at all) and as a ``lax.cond`` with a pass-through branch. The loop keeps its carry
+    in place; XLA copies every leaf in the cond's pass-through branch, so the cond would copy both
+    slots on every step."""
+    trainer = Trainer(cfg)
+    one = jax.eval_shape(lambda: jax.tree.map(lambda x: x[0], trainer.init_all()))
+    slots = RoleSlots(one.forward, one.reset, jax.ShapeDtypeStruct((), jnp.bool_))
+    batched = jax.tree.map(lambda x: jax.ShapeDtypeStruct((cfg.seeds, *x.shape), x.dtype), slots)
+    changes = jax.ShapeDtypeStruct((cfg.seeds,), jnp.bool_)
+
+    def by_loop(slots, forward_now):
+        return jax.vmap(RoleSlots.acting_as)(slots, forward_now)
+
+    def by_cond(slots, forward_now):
+        change = forward_now != slots.acting_is_forward
+
+        def trade(one: RoleSlots, change):
+            traded = one.replace(acting=one.idle, idle=one.acting, acting_is_forward=~one.acting_is_forward)
+            return select_tree(change, traded, one)
+
+        return jax.lax.cond(jnp.any(change), lambda s: jax.vmap(trade)(s, change), lambda s: s, slots)
+
+    def copies(fn) -> int:
+        placed = gpu_kernels.placed_on((batched, changes), device)
+        return jax.jit(fn, donate_argnums=0).lower(*placed).compile().as_text().count(" copy(")
+
+    return {
+        "target": device.device_kind,
+        "seeds": cfg.seeds,
+        "slot_leaves": 2 * len(jax.tree.leaves(one.forward)),
+        "copies_by_loop": copies(by_loop),
+        "copies_by_cond": copies(by_cond),
+    }
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, default=10)
@@ -82,8 +121,10 @@ def main(argv=None) -> int:
     )
     with open(args.target) as f:
         device = gpu_kernels.target_device(f.read())
-    for row in study(config_lib.with_concrete_dtype(cfg, "gpu"), device):
+    cfg = config_lib.with_concrete_dtype(cfg, "gpu")
+    for row in study(cfg, device):
         print(json.dumps(row), flush=True)
+    print(json.dumps({"check": "role_slot_swap_copies", **swap_copies(cfg, device)}), flush=True)
     return 0
 
 

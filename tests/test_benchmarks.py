@@ -86,6 +86,10 @@ def test_role_layouts_compares_the_role_choices_around_the_sac_update():
     # Choosing the role reads both roles' learner states: more memory traffic than the update alone.
     assert selected["cpu_bytes_per_step"] > alone["cpu_bytes_per_step"]
     assert all(r["kernels_per_step"] > 0 for r in rows.values())
+    # The copies in the slots' trade compile and count here; how many is the described card's
+    # codegen (RESULTS.md), not this CPU backend's, so only that they are counted is checked.
+    copies = role_layouts.swap_copies(cfg, jax.devices("cpu")[0])
+    assert copies["slot_leaves"] > 0 and min(copies["copies_by_loop"], copies["copies_by_cond"]) >= 0
 
 
 @pytest.mark.slow  # a script of benchmarks/; about 20 s on two cores
