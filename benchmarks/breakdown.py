@@ -254,7 +254,7 @@ def main(argv=None) -> int:
     alone = rows[0]["step_ms"]
     print("\nthe acting role's SAC update with its role choice, against the update alone:")
     for r in alt_rows:
-        print(f"{r['part']:>30} {r['step_ms']:>9.3f} ms  (+{r['step_ms'] - alone:.3f} ms)")
+        print(f"{r['part']:>30} {r['step_ms']:>9.3f} ms  ({r['step_ms'] - alone:+.3f} ms)")
     return 0
 
 
