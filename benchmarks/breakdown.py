@@ -48,6 +48,19 @@ def _time(fn, carry, chunk: int, repeats: int) -> dict:
 SWITCH_EVERY = 470  # mean steps between a seed's role changes: see the module's docstring
 
 
+def random_batch(trainer: Trainer, key) -> Transition:
+    """A batch of the trainer's sizes from ``key``: what the timed updates learn on."""
+    b, env = trainer.cfg.batch_size, trainer.env
+    obs = jax.random.normal(key, (b, env.observation_size))
+    action = jnp.tanh(obs[:, :1]) * jnp.ones((b, env.action_size))
+    return Transition(obs, action, jnp.zeros(b), obs, jnp.zeros(b))
+
+
+def next_role(was_forward, key, switch_every: int):
+    """A seed's role after one step: changed with probability ``1 / switch_every``."""
+    return was_forward ^ jax.random.bernoulli(key, 1.0 / switch_every)
+
+
 def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[dict, dict]:
     """Two dicts name -> (function of the seeds' batched carry -> carry, one seed's carry, which the
     caller broadcasts over the seeds): layouts of the role choice compared with the SAC update
@@ -57,9 +70,7 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
     b = cfg.batch_size
 
     def batch_of(key):
-        obs = jax.random.normal(key, (b, env.observation_size))
-        action = jnp.tanh(obs[:, :1]) * jnp.ones((b, env.action_size))
-        return Transition(obs, action, jnp.zeros(b), obs, jnp.zeros(b))
+        return random_batch(trainer, key)
 
     def sac(c):
         s, key = c
@@ -125,13 +136,10 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
         new, _ = trainer.forward_sac.update(acting, batch_of(k_batch), k_update)
         return jax.tree.map(lambda x, v: x.at[role].set(v), agents, new), key
 
-    def next_role(was_forward, key):
-        return was_forward ^ jax.random.bernoulli(key, 1.0 / switch_every)
-
     def swapped_update(c):
         acting, idle, was_forward, key = c
         pick, k_batch, k_update, key = jax.random.split(key, 4)
-        is_forward = next_role(was_forward, pick)
+        is_forward = next_role(was_forward, pick, switch_every)
         # The acting role's learner kept in one slot, swapped with the idle one when the role changes.
         switch = is_forward != was_forward
         acting, idle = select_tree(switch, idle, acting), select_tree(switch, acting, idle)
@@ -172,16 +180,12 @@ def swap_when_switched(trainer: Trainer, switch_every: int):
     updated. A function of the seeds' batched carry (slots, key). Each seed draws from its own
     stream (the key folded with its index), so that seeds change roles apart even where the caller
     gave them one key."""
-    b = trainer.cfg.batch_size
-    obs_size, action_size = trainer.env.observation_size, trainer.env.action_size
 
     def one_seed(slots: RoleSlots, key):
         k_role, k_batch, k_update = jax.random.split(key, 3)
-        slots = slots.acting_as(slots.acting_is_forward ^ jax.random.bernoulli(k_role, 1.0 / switch_every))
-        obs = jax.random.normal(k_batch, (b, obs_size))
-        action = jnp.tanh(obs[:, :1]) * jnp.ones((b, action_size))
-        batch = Transition(obs, action, jnp.zeros(b), obs, jnp.zeros(b))
-        return slots.replace(acting=trainer.forward_sac.update(slots.acting, batch, k_update)[0])
+        slots = slots.acting_as(next_role(slots.acting_is_forward, k_role, switch_every))
+        new, _ = trainer.forward_sac.update(slots.acting, random_batch(trainer, k_batch), k_update)
+        return slots.replace(acting=new)
 
     def step(c):
         slots, key = c

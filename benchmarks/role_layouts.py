@@ -37,11 +37,16 @@ from arl_jax.trees import select_tree
 LAYOUTS = ("sac_update", "sac_update_select_role", "sac_update_stacked_role", "sac_update_swap_roles")
 
 
+def one_seed_shapes(trainer: Trainer):
+    """One seed's TrainState, as shapes (nothing is allocated)."""
+    return jax.eval_shape(lambda: jax.tree.map(lambda x: x[0], trainer.init_all()))
+
+
 def study(cfg: config_lib.Config, device: jax.Device, steps: int = 10) -> list[dict]:
     """One row per layout: kernels per step compiled for ``device`` (``steps`` of them scanned, as a
     chunk is) and the CPU backend's FLOPs and bytes of one step of the seeds."""
     trainer = Trainer(cfg)
-    one = jax.eval_shape(lambda: jax.tree.map(lambda x: x[0], trainer.init_all()))
+    one = one_seed_shapes(trainer)
     alternatives, parts = breakdown.parts(trainer, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), one))
     programs = {**parts, **alternatives}
     rows = []
@@ -77,7 +82,7 @@ def swap_copies(cfg: config_lib.Config, device: jax.Device) -> dict:
     in place; XLA copies every leaf in the cond's pass-through branch, so the cond would copy both
     slots on every step."""
     trainer = Trainer(cfg)
-    one = jax.eval_shape(lambda: jax.tree.map(lambda x: x[0], trainer.init_all()))
+    one = one_seed_shapes(trainer)
     slots = RoleSlots(one.forward, one.reset, jax.ShapeDtypeStruct((), jnp.bool_))
     batched = jax.tree.map(lambda x: jax.ShapeDtypeStruct((cfg.seeds, *x.shape), x.dtype), slots)
     changes = jax.ShapeDtypeStruct((cfg.seeds,), jnp.bool_)

@@ -548,8 +548,8 @@ class Trainer:
             reset = select_tree(update_reset, new_reset, state.reset)
         else:
             slots = slots.acting_as(forward_now)
-            _, batch, key, hyper = self._acting_role(state, keys, forward_now, forward_batch, reset_batch)
-            new, forward_metrics = self.forward_sac.update(slots.acting, batch, key, hyper)
+            role_inputs = self._acting_role_inputs(state, keys, forward_now, forward_batch, reset_batch)
+            new, forward_metrics = self.forward_sac.update(slots.acting, *role_inputs)
             slots = slots.replace(acting=select_tree(update_forward | update_reset, new, slots.acting))
             forward = reset = None
             reset_metrics = forward_metrics
@@ -622,6 +622,12 @@ class Trainer:
         """The role that acted, per seed: its SAC state, batch, update key and hyperparameters."""
         return (
             select_tree(forward_now, state.forward, state.reset),
+            *self._acting_role_inputs(state, keys, forward_now, forward_batch, reset_batch),
+        )
+
+    def _acting_role_inputs(self, state: TrainState, keys: StepKeys, forward_now, forward_batch, reset_batch):
+        """The acting role's batch, update key and hyperparameters, per seed."""
+        return (
             select_tree(forward_now, forward_batch, reset_batch),
             jnp.where(forward_now, keys.forward_update, keys.reset_update),
             select_tree(forward_now, self.forward_sac.hyper(), self._reset_hyper(state)),
@@ -698,10 +704,7 @@ class Trainer:
 
     def chunk_step(self, carry: tuple[TrainState, RoleSlots | None]) -> tuple[tuple, dict]:
         """:meth:`step` on a chunk's loop carry."""
-        state, slots = carry
-        if slots is not None:
-            state = state.replace(forward=slots.forward, reset=slots.reset)
-        state, metrics, slots = self._step(state, slots)
+        state, metrics, slots = self._step(self.chunk_state(carry), carry[1])
         return (state, slots), metrics
 
     def evaluate(self, state: TrainState, key: jax.Array, episodes: int | None = None) -> dict:
