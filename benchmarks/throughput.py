@@ -29,6 +29,7 @@ import jax
 from arl_jax import config as config_lib
 from arl_jax import scopes
 from arl_jax.algorithm.trainer import RoleSlots, Trainer
+from arl_jax.run import runner
 from arl_jax.run.host import (
     check_memory,
     compile_and_time,
@@ -374,6 +375,9 @@ def main(argv=None) -> int:
             "versions": versions(),
             **result,
         }
+        if device.platform == "cpu":
+            # What `train` sizes its chunks by on a CPU, beside what the step took.
+            row["estimated_step_ms"] = 1e3 * runner.step_seconds_estimate(Trainer(cfg))
         if args.floor:
             work = cost(cfg)
             floor_s = max(

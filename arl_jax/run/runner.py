@@ -134,20 +134,34 @@ def restart_rate(bar: tqdm, step: int) -> None:
 CHUNK_TARGET_S = 3.0  # wall time a shortened chunk aims at
 
 
-def step_seconds_estimate(trainer: Trainer) -> float:
-    """Seconds one step of all seeds takes on a CPU, estimated without compiling it: the step's
-    FLOPs (XLA's count of the lowered program) at 30% of a measured matmul rate (about what the
-    paper-size step achieves on two cores)."""
-    shapes = jax.eval_shape(trainer.init_all)
-    flops = jax.jit(jax.vmap(trainer.step)).lower(shapes).cost_analysis().get("flops", 0.0)
+# The paper-size step's FLOP rate over a 512x512 matmul's on a 2-core CPU: with 0.8 the estimate
+# came out 0.69-1.18x the measured step at 2-10 seeds (benchmarks/RESULTS.md, "Other current
+# figures"); the 0.3 it replaces would have made it 1.8-3.1x the step.
+STEP_MATMUL_EFFICIENCY = 0.8
+
+
+def matmul_flops_per_s() -> float:
+    """This machine's float32 FLOP rate on a 512x512 matmul: the median of five timings of ten (one
+    timing swings by a third on a shared CPU)."""
     x = jnp.ones((512, 512), jnp.float32)
     matmul = jax.jit(lambda a: a @ a)
     matmul(x).block_until_ready()
-    start = time.time()
-    for _ in range(10):
-        matmul(x).block_until_ready()
-    rate = 10 * 2 * 512**3 / max(time.time() - start, 1e-9)
-    return flops / (0.3 * rate)
+    rates = []
+    for _ in range(5):
+        start = time.perf_counter()
+        for _ in range(10):
+            matmul(x).block_until_ready()
+        rates.append(10 * 2 * 512**3 / max(time.perf_counter() - start, 1e-9))
+    return sorted(rates)[2]
+
+
+def step_seconds_estimate(trainer: Trainer) -> float:
+    """Seconds one step of all seeds takes on a CPU, estimated without compiling it: the step's
+    FLOPs (XLA's count of the lowered program) at ``STEP_MATMUL_EFFICIENCY`` of the measured matmul
+    rate."""
+    shapes = jax.eval_shape(trainer.init_all)
+    flops = jax.jit(jax.vmap(trainer.step)).lower(shapes).cost_analysis().get("flops", 0.0)
+    return flops / (STEP_MATMUL_EFFICIENCY * matmul_flops_per_s())
 
 
 def chunk_for(cfg: Config, step_s: float, target_s: float = CHUNK_TARGET_S) -> int:
