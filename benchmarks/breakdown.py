@@ -16,6 +16,10 @@ on maze2d_1way at the paper's settings (500-step trials, reset phases of 440 ste
 average after 200k steps, results/h200_2026-12-21_table2/t2_1way).
 
     python benchmarks/breakdown.py --env maze2d_1way --seeds 10
+
+With ``--cost``, each part is compiled for one step and XLA's cost analysis of it (FLOPs and bytes
+accessed) is printed instead of a time: the step's proxies by part, with no device needed (on a
+CPU, the CPU backend's analysis; ``--set speed.compute_dtype=bfloat16`` compiles a GPU's dtype).
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import sys
 
 import jax
 import jax.numpy as jnp
+from throughput import cost_of  # beside this script
 
 from arl_jax import config as config_lib
 from arl_jax.algorithm import buffer as buffer_lib
@@ -33,6 +38,11 @@ from arl_jax.algorithm.trainer import RoleSlots, Trainer
 from arl_jax.learners.sac import Transition
 from arl_jax.run.host import compile_and_time, median, versions
 from arl_jax.trees import select_tree
+
+
+def _cost(fn, carry) -> dict:
+    """XLA's cost analysis of one call of ``fn`` (carry -> carry), its carry donated as when timed."""
+    return cost_of(jax.jit(fn, donate_argnums=0).lower(carry).compile())
 
 
 def _time(fn, carry, chunk: int, repeats: int) -> dict:
@@ -208,6 +218,9 @@ def main(argv=None) -> int:
     p.add_argument(
         "--switch-every", type=int, default=SWITCH_EVERY, help="mean steps between a seed's role changes"
     )
+    p.add_argument(
+        "--cost", action="store_true", help="print each part's FLOPs and bytes (one step), not its time"
+    )
     args = p.parse_args(argv)
     if args.switch_every < 1:
         p.error(f"--switch-every must be at least 1, got {args.switch_every}")
@@ -234,9 +247,9 @@ def main(argv=None) -> int:
     alternatives, step_parts = parts(trainer, jax.tree.map(lambda x: x[0], state), args.switch_every)
     for name, (fn, carry) in [*step_parts.items(), *alternatives.items()]:
         batched = jax.tree.map(lambda x: jnp.broadcast_to(x, (args.seeds, *jnp.shape(x))).copy(), carry)
-        result = _time(fn, batched, args.chunk, args.repeats)
+        result = _cost(fn, batched) if args.cost else _time(fn, batched, args.chunk, args.repeats)
         row = {
-            "benchmark": "step_breakdown",
+            "benchmark": "step_breakdown_cost" if args.cost else "step_breakdown",
             "part": name,
             "env": args.env,
             "seeds": args.seeds,
@@ -244,11 +257,15 @@ def main(argv=None) -> int:
             "chunk_steps": args.chunk,
             "buffer_capacity": args.capacity,
             "command": " ".join(["python", *sys.argv]),
+            "compute_dtype": config_lib.concrete_dtype(cfg.speed.compute_dtype, jax.default_backend()),
             "versions": versions(),
             **result,
         }
         (alt_rows if name in alternatives else rows).append(row)
         print(json.dumps(row), flush=True)
+    if args.cost:
+        print_costs(rows, alt_rows, f"{device.device_kind} backend's analysis, {args.seeds} seeds")
+        return 0
     full = rows[-1]["step_ms"]
     print(f"\n{'part':>18} {'ms/step':>9} {'of full':>8}   ({device.device_kind}, {args.seeds} seeds)")
     for r in rows:
@@ -260,6 +277,18 @@ def main(argv=None) -> int:
     for r in alt_rows:
         print(f"{r['part']:>30} {r['step_ms']:>9.3f} ms  ({r['step_ms'] - alone:+.3f} ms)")
     return 0
+
+
+def print_costs(rows: list[dict], alt_rows: list[dict], where: str) -> None:
+    gb, mb = (lambda r: r["flops_per_step"] / 1e9), (lambda r: r["bytes_per_step"] / 1e6)
+    full = rows[-1]
+    print(f"\n{'part':>18} {'GFLOP':>8} {'MB':>8} {'of full':>8}   ({where}, one step)")
+    for r in rows:
+        print(f"{r['part']:>18} {gb(r):>8.2f} {mb(r):>8,.0f} {100 * mb(r) / mb(full):>7.0f}%")
+    print(f"{'rest (logic, fusion)':>18} {'':>8} {mb(full) - sum(mb(r) for r in rows[:-1]):>8,.0f}")
+    print("\nthe acting role's SAC update with its role choice, against the update alone:")
+    for r in alt_rows:
+        print(f"{r['part']:>30} {mb(r):>8,.0f} MB  ({mb(r) - mb(rows[0]):+,.0f} MB)")
 
 
 if __name__ == "__main__":

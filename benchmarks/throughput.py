@@ -185,7 +185,9 @@ def start_together(folder: str, count: int, round_name: str, timeout_s: float = 
 
 def cost(cfg: config_lib.Config) -> dict:
     """XLA's cost analysis of one env step of all seeds as a chunk runs it
-    (``Trainer.chunk_step``): FLOPs and bytes accessed. One step, not the scanned chunk: the
+    (``Trainer.chunk_step``, its carry donated as a run's chunk donates its state; undonated, every
+    layout counts some 100-200 MB less at 10 seeds and the stacked pass's excess is the same):
+    FLOPs and bytes accessed. One step, not the scanned chunk: the
     analysis counts a loop's body once, whatever its trip count, and so counts
     ``speed.role_slots``' swap of the two roles' slots, a loop run only on the steps where some
     seed's role changes, as if it ran on every step; with role slots the row adds
@@ -195,7 +197,7 @@ def cost(cfg: config_lib.Config) -> dict:
     carry = jax.eval_shape(lambda: jax.vmap(trainer.chunk_carry)(trainer.init_all()))
 
     def analysed():
-        return cost_of(jax.jit(jax.vmap(trainer.chunk_step)).lower(carry).compile())
+        return cost_of(jax.jit(jax.vmap(trainer.chunk_step), donate_argnums=0).lower(carry).compile())
 
     row = analysed()
     if trainer.role_slots:
