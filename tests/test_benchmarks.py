@@ -56,6 +56,22 @@ def test_breakdown_times_every_part_and_every_role_layout(capsys):
     assert "rest (logic, fusion)" in out
 
 
+@pytest.mark.slow  # a dozen compiles of the tiny config's parts, about 60-90 s on two cores
+def test_breakdown_costs_every_part_without_timing_it(capsys):
+    import breakdown
+
+    argv = ["--config", "tiny", "--seeds", "2", "--capacity", "256", "--cost"]
+    assert breakdown.main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = {r["part"]: r for r in (json.loads(x) for x in lines if x.startswith("{"))}
+    assert "step_ms" not in rows["full_step"] and rows["full_step"]["benchmark"] == "step_breakdown_cost"
+    # Each learner's update does arithmetic; the full step does at least the SAC update's.
+    learners = ("sac_update", "disc_update", "rnd_update", "full_step")
+    assert all(rows[p]["flops_per_step"] > 0 for p in learners)
+    assert rows["full_step"]["flops_per_step"] >= rows["sac_update"]["flops_per_step"]
+    assert rows["full_step"]["bytes_per_step"] > rows["sac_update"]["bytes_per_step"] > 0
+
+
 @pytest.mark.slow  # four compiles of the tiny step, about 60 s on two cores
 def test_methods_together_against_apart_and_the_method_axis(capsys):
     argv = ["--config", "tiny", "--seeds", "2", "--chunk", "4", "--repeats", "2", "--capacity", "256"]
