@@ -26,7 +26,7 @@ from arl_jax.algorithm.curriculum import group_labels
 from arl_jax.algorithm.trainer import Trainer, trainer_for
 from arl_jax.config import Config, ConfigError, to_dict
 from arl_jax.run import checkpoint as checkpoint_lib
-from arl_jax.run.host import check_memory, reduce_chunk, versions
+from arl_jax.run.host import check_memory, median, reduce_chunk, versions
 from arl_jax.run.metric_log import MetricLog, TensorBoard, seed_rows
 from arl_jax.run.run_dir import RunDirectory
 
@@ -152,7 +152,7 @@ def matmul_flops_per_s() -> float:
         for _ in range(10):
             matmul(x).block_until_ready()
         rates.append(10 * 2 * 512**3 / max(time.perf_counter() - start, 1e-9))
-    return sorted(rates)[2]
+    return median(rates)
 
 
 def step_seconds_estimate(trainer: Trainer) -> float:
