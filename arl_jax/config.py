@@ -172,15 +172,6 @@ class SpeedConfig:
     chunk_auto: bool = True
     """On a CPU, shorten chunk_steps where a chunk would take over ~6 s (estimated from the step's
     FLOPs before compiling), so that progress shows and a stop comes within seconds."""
-    stack_roles: bool = True
-    """Each step, one SAC update of the role that acted (selected per seed) instead of updating both
-    roles and discarding one: the same result for half the SAC work. Needs equal network sizes and
-    Adam betas for both roles (otherwise both are updated)."""
-    role_slots: bool = False
-    """With stack_roles, each seed's two SAC states are held through a chunk as the acting role's
-    and the idle role's, trading places only on the steps where its role changes (a loop that runs
-    on the steps where some seed's does), instead of the acting one being chosen and written back
-    every step: the same result with less memory traffic (benchmarks/RESULTS.md)."""
     compute_dtype: str = "auto"
     """Dtype of every network's matmuls and activations: float32, bfloat16 (parameters, Adam
     moments, targets and losses stay float32), or auto: bfloat16 on a GPU, float32 elsewhere
@@ -302,8 +293,7 @@ def _coerce(value: Any, tp, key: str) -> Any:
 # Keys that moved into a section, by their old top-level name: a run's config.json, a TOML file or
 # a --set that uses the old name still loads.
 MOVED_KEYS = {
-    name: f"speed.{name}"
-    for name in ("chunk_steps", "chunk_auto", "scan_unroll", "stack_roles", "compute_dtype", "devices")
+    name: f"speed.{name}" for name in ("chunk_steps", "chunk_auto", "scan_unroll", "compute_dtype", "devices")
 }
 
 

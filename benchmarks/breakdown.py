@@ -3,14 +3,15 @@
 Each part runs ``--chunk`` times in a ``lax.scan``, vmapped over ``--seeds``, jitted once and
 timed after a warm-up call, so its milliseconds per step compare directly with the full step's
 (``throughput.py``). The parts: one SAC update (the acting role's), the discriminator and RND
-updates, the env step, sampling two batches, writing both buffers, and choosing one role's
-learner state per seed (``jnp.where`` over both, as the trainer does). What is left of the full
-step beyond their sum is the phase logic, the actions and fusion effects. Then three layouts of the
-role choice around the SAC update: the trainer's selection, a stacked role axis (gather the acting
-learner, write back only its slice), acting and idle slots swapped when the role changes (a select
-every step, under vmap), and the trainer's role slots (``speed.role_slots``): the same slots
-swapped only on steps where some seed's role changed (a loop that, vmapped, runs once or not at
-all over the whole batch, so that the other steps copy nothing). How
+updates, the env step, sampling two batches and writing both buffers. What is left of the full
+step beyond their sum is the phase logic, the actions, the role slots' trade and fusion effects.
+Then four layouts of the role choice around the SAC update: the trainer's role slots
+(``sac_update_swap_when_switched``, :class:`RoleSlots`: acting and idle slots swapped only on the
+steps where some seed's role changed, a loop that, vmapped, runs once or not at all over the whole
+batch, so that the other steps copy nothing) and the three it was chosen over on the card
+(benchmarks/RESULTS.md): choosing the acting learner per seed and writing it back (``jnp.where``
+over both roles, the trainer's layout until 2026-12-22), a stacked role axis (gather the acting
+learner, write back only its slice) and the same slots swapped by a select on every step. How
 often a role changes is set by ``--switch-every``: the default, 470 steps, is half a cycle of ours
 on maze2d_1way at the paper's settings (500-step trials, reset phases of 440 steps a trial on
 average after 200k steps, results/h200_2026-12-21_table2/t2_1way).
@@ -117,18 +118,6 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
         tr = Transition(obs, jnp.zeros(env.action_size), jnp.float32(0), obs, jnp.float32(0))
         return tuple(buffer_lib.add(x, tr, jnp.int32(0), jnp.bool_(True)) for x in bufs), key
 
-    def select(c):
-        forward, reset, key = c
-        pick, key = jax.random.split(key)
-        chosen = select_tree(jax.random.bernoulli(pick), forward, reset)
-        # Written back as the trainer does (the acting one replaced, the other kept), under
-        # predicates of their own so that XLA cannot fold the round trip away.
-        return (
-            select_tree(pick[0] > pick[1], chosen, forward),
-            select_tree(pick[0] <= pick[1], chosen, reset),
-            key,
-        )
-
     def select_and_update(c):
         forward, reset, key = c
         pick, k_batch, k_update, key = jax.random.split(key, 4)
@@ -160,13 +149,13 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
     stacked = jax.tree.map(lambda r, f: jnp.stack([r, f]), state.reset, state.forward)
     v = jax.vmap
     alternatives = {
-        # The trainer's layout: both roles' learners apart, the acting one picked and written back.
+        # The trainer's layout until 2026-12-22: the acting learner picked and written back.
         "sac_update_select_role": (v(select_and_update), (state.forward, state.reset, key)),
         # A role axis instead: gather the acting learner, scatter back only its slice.
         "sac_update_stacked_role": (v(stacked_update), (stacked, key)),
         # Acting and idle slots, swapped when a seed's role changes.
         "sac_update_swap_roles": (v(swapped_update), (state.forward, state.reset, jnp.bool_(True), key)),
-        # The same slots, swapped only on the steps where some seed's role changed.
+        # The trainer's: the same slots, swapped only on the steps where some seed's role changed.
         "sac_update_swap_when_switched": (
             swap_when_switched(trainer, switch_every),
             (RoleSlots(state.forward, state.reset, jnp.bool_(True)), key),
@@ -179,13 +168,12 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
         "env_step": (v(env_step), (state.env, key)),
         "sample_2_batches": (v(sample), ((state.forward_buffer, state.reset_buffer), jnp.float32(0), key)),
         "write_2_buffers": (v(write), ((state.forward_buffer, state.reset_buffer), key)),
-        "select_role": (v(select), (state.forward, state.reset, key)),
         "full_step": (v(lambda s: trainer.step(s)[0]), state),
     }
 
 
 def swap_when_switched(trainer: Trainer, switch_every: int):
-    """The trainer's role slots (``speed.role_slots``, :class:`RoleSlots`): every seed's acting and
+    """The trainer's role slots (:class:`RoleSlots`): every seed's acting and
     idle SAC states traded only on the steps where some seed's role changed, then the acting one
     updated. A function of the seeds' batched carry (slots, key). Each seed draws from its own
     stream (the key folded with its index), so that seeds change roles apart even where the caller

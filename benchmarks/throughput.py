@@ -189,8 +189,8 @@ def cost(cfg: config_lib.Config) -> dict:
     layout counts some 100-200 MB less at 10 seeds and the stacked pass's excess is the same):
     FLOPs and bytes accessed. One step, not the scanned chunk: the
     analysis counts a loop's body once, whatever its trip count, and so counts
-    ``speed.role_slots``' swap of the two roles' slots, a loop run only on the steps where some
-    seed's role changes, as if it ran on every step; with role slots the row adds
+    the swap of the two roles' slots (``RoleSlots.acting_as``), a loop run only on the steps where
+    some seed's role changes, as if it ran on every step; with role slots the row adds
     ``bytes_without_role_change_per_step``, the same step compiled with the swap left out: what a
     step on which no seed's role changes accesses."""
     trainer = Trainer(cfg)

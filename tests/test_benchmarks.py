@@ -51,7 +51,7 @@ def test_breakdown_times_every_part_and_every_role_layout(capsys):
         "sac_update_swap_roles",
         "sac_update_swap_when_switched",
     }
-    assert {"sac_update", "env_step", "select_role", "full_step", *layouts} <= set(rows)
+    assert {"sac_update", "env_step", "full_step", *layouts} <= set(rows)
     assert all(r["step_ms"] > 0 and r["seeds"] == 2 for r in rows.values())
     assert "rest (logic, fusion)" in out
 
@@ -87,25 +87,6 @@ def test_methods_together_against_apart_and_the_method_axis(capsys):
     }
     assert all(r["seed_steps_per_s"] > 0 for r in rows.values())
     assert "axis cost" in out
-
-
-def test_role_layouts_compares_the_role_choices_around_the_sac_update():
-    import jax
-    import role_layouts
-
-    from arl_jax import config as config_lib
-
-    cfg = config_lib.load("tiny", [], seeds=2, warmup_steps=0)
-    rows = {r["layout"]: r for r in role_layouts.study(cfg, jax.devices("cpu")[0], steps=2)}
-    assert list(rows) == list(role_layouts.LAYOUTS)
-    alone, selected = rows["sac_update"], rows["sac_update_select_role"]
-    # Choosing the role reads both roles' learner states: more memory traffic than the update alone.
-    assert selected["cpu_bytes_per_step"] > alone["cpu_bytes_per_step"]
-    assert all(r["kernels_per_step"] > 0 for r in rows.values())
-    # The copies in the slots' trade compile and count here; how many is the described card's
-    # codegen (RESULTS.md), not this CPU backend's, so only that they are counted is checked.
-    copies = role_layouts.swap_copies(cfg, jax.devices("cpu")[0])
-    assert copies["slot_leaves"] > 0 and min(copies["copies_by_loop"], copies["copies_by_cond"]) >= 0
 
 
 @pytest.mark.slow  # a script of benchmarks/; about 20 s on two cores

@@ -74,8 +74,8 @@ def test_the_speed_options_are_one_section_and_their_old_top_level_keys_still_lo
     saved = config_lib.to_dict(cfg)
     assert "chunk_steps" not in saved and saved["speed"]["chunk_steps"] == 100
     # A --set, a keyword and a config.json of a run from before the section, by the old names.
-    old = config_lib.load("tiny", ["chunk_steps=50", "compute_dtype=bfloat16"], stack_roles=False)
-    assert (old.speed.chunk_steps, old.speed.compute_dtype, old.speed.stack_roles) == (50, "bfloat16", False)
+    old = config_lib.load("tiny", ["chunk_steps=50", "compute_dtype=bfloat16"], scan_unroll=3)
+    assert (old.speed.chunk_steps, old.speed.compute_dtype, old.speed.scan_unroll) == (50, "bfloat16", 3)
     moved = {k: v for k, v in saved["speed"].items() if k in config_lib.MOVED_KEYS}
     flat = {k: v for k, v in saved.items() if k != "speed"} | moved | {"chunk_steps": 20, "devices": 1}
     assert config_lib.from_dict(flat).speed == dataclasses.replace(cfg.speed, chunk_steps=20, devices=1)

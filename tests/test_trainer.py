@@ -151,34 +151,43 @@ def test_a_state_that_cannot_fit_is_refused_naming_what_does_not_fit(monkeypatch
     host.check_memory(Trainer(config_lib.load("tiny")), device)  # what fits passes
 
 
-def test_stacked_roles_role_slots_and_an_unrolled_loop_equal_the_plain_step():
+def both_roles_updated(cfg) -> Trainer:
+    """A trainer that updates both roles every step and keeps the acting one's, as it does where
+    the roles' sizes differ: the plain reference the role slots must equal."""
+    trainer = Trainer(cfg)
+    trainer.role_slots = False  # read when the step is traced
+    return trainer
+
+
+def test_role_slots_and_an_unrolled_loop_equal_the_plain_step():
     # A band the untrained C (about 0.5) misses: the reset role acts too within these 100 steps.
-    band = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9"]
-    stacked = Trainer(config_lib.load("tiny", band))
-    both = Trainer(config_lib.load("tiny", [*band, "stack_roles=false"]))
-    assert stacked.stack_roles and not both.stack_roles
-    init = stacked.init_all()
-    a, metrics_a = jax.jit(jax.vmap(stacked.chunk))(init)
+    # A short warm-up, so that both roles' buffers fill a batch and both roles learn.
+    band = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9", "warmup_steps=10"]
+    slotted = Trainer(config_lib.load("tiny", band))
+    both = both_roles_updated(config_lib.load("tiny", band))
+    assert slotted.role_slots
+    init = slotted.init_all()
+    # Role slots: the acting role's state updated where it lies, the slots traded when the role
+    # changes (some seeds change roles within these 100 steps, others never do).
+    a, metrics_a = jax.jit(jax.vmap(slotted.chunk))(init)
     b, metrics_b = jax.jit(jax.vmap(both.chunk))(init)
     assert int(a.counters.env_steps[0]) == 100 and float(jnp.mean(a.counters.reset_steps)) > 0
-    # All four learners took steps, so their parameters say whether each update is the plain one.
+    # Every learner took steps, so their parameters say whether each update is the plain one.
     assert float(jnp.mean(a.counters.trials)) > 0
     chex.assert_trees_all_equal(a.counters, b.counters)
     chex.assert_trees_all_close(a, b, rtol=1e-4, atol=1e-5)
     chex.assert_trees_all_close(metrics_a, metrics_b, rtol=1e-4, atol=1e-5)
     moved = jax.tree.map(lambda x, y: float(jnp.max(jnp.abs(x - y))), a.disc.params, init.disc.params)
     assert max(jax.tree.leaves(moved)) > 1e-4
+    for role in ("forward", "reset"):
+        moved = jax.tree.map(
+            lambda x, y: float(jnp.max(jnp.abs(x - y))),
+            getattr(a, role).actor_params,
+            getattr(init, role).actor_params,
+        )
+        assert max(jax.tree.leaves(moved)) > 1e-4, role
     # Different sizes per role: both are updated.
-    assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).stack_roles
-
-    # Role slots: the acting role's state updated where it lies, the slots traded when the role
-    # changes (some seeds change roles within these 100 steps, others never do).
-    slotted = Trainer(config_lib.load("tiny", [*band, "speed.role_slots=true"]))
-    assert slotted.role_slots and not stacked.role_slots
-    s, metrics_s = jax.jit(jax.vmap(slotted.chunk))(init)
-    chex.assert_trees_all_equal(a.counters, s.counters)
-    chex.assert_trees_all_close(a, s, rtol=1e-4, atol=1e-5)
-    chex.assert_trees_all_close(metrics_a, metrics_s, rtol=1e-4, atol=1e-5)
+    assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).role_slots
 
     # scan_unroll is a speed option: the same steps, so the same trials and states (XLA may fuse
     # across the unrolled steps, which moves the last float bits).
@@ -221,7 +230,16 @@ def test_an_older_runs_config_with_retired_keys_still_loads(tmp_path):
     from arl_jax.run.saved import saved_run
 
     meta = {
-        "config": {**config_lib.to_dict(config_lib.Config()), "stack_learners": True},
+        "config": {
+            **config_lib.to_dict(config_lib.Config()),
+            "stack_learners": True,
+            "stack_roles": True,
+            "speed": {
+                **config_lib.to_dict(config_lib.Config())["speed"],
+                "stack_roles": True,
+                "role_slots": False,
+            },
+        },
         "env": {"layout": 1},
     }
     meta["derived"] = {"buffer_capacity": 1_000_000}
@@ -230,14 +248,14 @@ def test_an_older_runs_config_with_retired_keys_still_loads(tmp_path):
 
 
 @pytest.mark.slow  # two compiles of a four-seed program, about 80 s on two cores
-def test_role_slots_equal_the_selection_where_seeds_change_roles_apart():
+def test_role_slots_equal_the_plain_step_where_seeds_change_roles_apart():
     # LNT beside ours: LNT's rule reads the reset critic in every phase, and its seeds abort
     # trials at their own steps, so the seeds' roles change apart.
     args = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9", "sweep_method=ours,lnt"]
-    selected = Trainer(config_lib.load("tiny", args))
-    slotted = Trainer(config_lib.load("tiny", [*args, "speed.role_slots=true"]))
-    init = selected.init_all()
-    a, metrics_a = jax.jit(jax.vmap(selected.chunk))(init)
+    both = both_roles_updated(config_lib.load("tiny", args))
+    slotted = Trainer(config_lib.load("tiny", args))
+    init = slotted.init_all()
+    a, metrics_a = jax.jit(jax.vmap(both.chunk))(init)
     b, metrics_b = jax.jit(jax.vmap(slotted.chunk))(init)
     assert len(set(a.counters.reset_steps.tolist())) > 1
     chex.assert_trees_all_equal(a.counters, b.counters)

@@ -85,10 +85,10 @@ class TrainState:
 
 @struct.dataclass
 class RoleSlots:
-    """Both roles' SAC states held as the acting role's and the idle role's, through a chunk
-    (``speed.role_slots``): the step updates ``acting`` where it lies, and the two trade places
-    only on the steps where the role changes, instead of the acting role's state being chosen and
-    written back every step."""
+    """Both roles' SAC states held as the acting role's and the idle role's, through a chunk: the
+    step updates ``acting`` where it lies, and the two trade places only on the steps where the
+    role changes. (Choosing the acting role's state and writing it back every step, the layout
+    before, was slower on the card at 10 and 100 seeds: benchmarks/RESULTS.md.)"""
 
     acting: SACState
     idle: SACState
@@ -243,13 +243,13 @@ class Trainer:
         )
         self.rnd = RND(obs_size, cfg.rnd, dtype)
         self.disc = Discriminator(obs_size, act_size, cfg.disc, dtype)
-        # Both roles' learners have the same shapes and Adam settings, so one update serves both.
-        self.stack_roles = cfg.speed.stack_roles and (
-            cfg.forward.hidden_sizes,
-            cfg.forward.adam_b1,
-            cfg.forward.adam_b2,
-        ) == (cfg.reset.hidden_sizes, cfg.reset.adam_b1, cfg.reset.adam_b2)
-        self.role_slots = self.stack_roles and cfg.speed.role_slots
+        # Where both roles' learners have the same shapes and Adam settings, one update (of the role
+        # that acted) serves both, and a chunk holds them in RoleSlots; otherwise both are updated.
+        self.role_slots = (cfg.forward.hidden_sizes, cfg.forward.adam_b1, cfg.forward.adam_b2) == (
+            cfg.reset.hidden_sizes,
+            cfg.reset.adam_b1,
+            cfg.reset.adam_b2,
+        )
 
     @property
     def n_seeds(self) -> int:
@@ -338,13 +338,15 @@ class Trainer:
         )
 
     def step(self, state: TrainState) -> tuple[TrainState, dict]:
-        """One env step of the method's curriculum (Algorithm 1 for ``ours``) for one seed."""
-        new_state, metrics, _ = self._step(state, None)
-        return new_state, metrics
+        """One env step of the method's curriculum (Algorithm 1 for ``ours``) for one seed: a
+        chunk of one step."""
+        carry, metrics = self.chunk_step(self.chunk_carry(state))
+        return self.chunk_state(carry), metrics
 
     def _step(self, state: TrainState, slots: RoleSlots | None) -> tuple[TrainState, dict, RoleSlots | None]:
-        """:meth:`step`; with ``slots``, both roles' SAC states are read from and updated in them
-        (``state.forward`` and ``.reset`` are their views, and the state returned has neither)."""
+        """:meth:`step`; with ``slots`` (:attr:`role_slots`), both roles' SAC states are read from and
+        updated in them (``state.forward`` and ``.reset`` are their views, and the state returned has
+        neither)."""
         keys = StepKeys.split(state.key)
         actions = self.choose_actions(state, keys)
         phase = self.decide_phase(state, actions)
@@ -528,8 +530,9 @@ class Trainer:
     ) -> tuple[TrainState, dict, RoleSlots | None]:
         """One gradient step for the role that acted (Algorithm 1, lines 14-15 and 21-24): the
         forward SAC and the discriminator after a forward step, the reset SAC and RND after a
-        reset step; nothing during the warm-up. With ``slots``, the SAC update is made in them
-        and the state returned has no ``forward`` or ``reset``."""
+        reset step; nothing during the warm-up. With ``slots``, the acting role's SAC update is made
+        in them and the state returned has no ``forward`` or ``reset``; without (the roles' sizes
+        differ), both roles are updated and the one that acted is kept."""
         cfg, forward_now = self.cfg, phase.forward_now
         forward_buffer, reset_buffer = written.forward_buffer, written.reset_buffer
         learning = ~actions.warm
@@ -541,14 +544,19 @@ class Trainer:
         disc_batch = self._disc_batch(keys, phase, trial, written, forward_batch, labels)
         new_disc, disc_metrics = self.disc.update(state.disc, *disc_batch)
         if slots is None:
-            (new_forward, forward_metrics), (new_reset, reset_metrics) = self._update_policies(
-                state, keys, forward_now, forward_batch, reset_batch
+            new_forward, forward_metrics = self.forward_sac.update(
+                state.forward, forward_batch, keys.forward_update
+            )
+            new_reset, reset_metrics = self.reset_sac.update(
+                state.reset, reset_batch, keys.reset_update, self._reset_hyper(state)
             )
             forward = select_tree(update_forward, new_forward, state.forward)
             reset = select_tree(update_reset, new_reset, state.reset)
         else:
             slots = slots.acting_as(forward_now)
             role_inputs = self._acting_role_inputs(state, keys, forward_now, forward_batch, reset_batch)
+            # One SAC object (the forward role's; its methods take the state and hyperparameters as
+            # arguments) updates whichever role acted.
             new, forward_metrics = self.forward_sac.update(slots.acting, *role_inputs)
             slots = slots.replace(acting=select_tree(update_forward | update_reset, new, slots.acting))
             forward = reset = None
@@ -595,35 +603,12 @@ class Trainer:
         )
         return batch.obs, batch.action, label, weight
 
-    def _update_policies(self, state, keys: StepKeys, forward_now, forward_batch, reset_batch):
-        """Both SAC updates' results: with stacked roles, one update of the role that acted (picked
-        per seed) serves both, for half the work."""
-        if self.stack_roles:
-            # Both roles' SACs have the same sizes and Adam settings here, so one SAC (the forward
-            # role's object, whose methods take the state and hyperparameters as arguments) updates
-            # whichever role acted; update_learners keeps the result for that role only.
-            acting_role_sac = self.forward_sac
-            result = acting_role_sac.update(
-                *self._acting_role(state, keys, forward_now, forward_batch, reset_batch)
-            )
-            return result, result
-        forward = self.forward_sac.update(state.forward, forward_batch, keys.forward_update)
-        reset = self.reset_sac.update(state.reset, reset_batch, keys.reset_update, self._reset_hyper(state))
-        return forward, reset
-
     def _reset_hyper(self, state: TrainState) -> SACHyper:
         hyper = self.reset_sac.hyper()
         if self.mixed_reset_critics:
             plain = self.methods.pick(state.curriculum.method, lambda r: jnp.float32(r.plain_reset_critic))
             hyper = hyper.replace(entropy_backup=1.0 - plain)
         return hyper
-
-    def _acting_role(self, state: TrainState, keys: StepKeys, forward_now, forward_batch, reset_batch):
-        """The role that acted, per seed: its SAC state, batch, update key and hyperparameters."""
-        return (
-            select_tree(forward_now, state.forward, state.reset),
-            *self._acting_role_inputs(state, keys, forward_now, forward_batch, reset_batch),
-        )
 
     def _acting_role_inputs(self, state: TrainState, keys: StepKeys, forward_now, forward_batch, reset_batch):
         """The acting role's batch, update key and hyperparameters, per seed."""
@@ -690,8 +675,8 @@ class Trainer:
         return self.chunk_state(carry), {k: rows[:, i] for i, k in enumerate(names)}
 
     def chunk_carry(self, state: TrainState) -> tuple[TrainState, RoleSlots | None]:
-        """What a chunk's loop carries: the state, or with ``speed.role_slots`` the state without
-        its two SAC states and those in :class:`RoleSlots`."""
+        """What a chunk's loop carries: the state without its two SAC states and those in
+        :class:`RoleSlots` (where the roles' sizes differ, the state)."""
         if not self.role_slots:
             return state, None
         slots = RoleSlots.of(state.forward, state.reset, state.curriculum.phase == FORWARD)

@@ -11,9 +11,21 @@ from arl_jax.config import Config, ConfigError, from_dict, get_key, with_buffer_
 from envs.maze import LAYOUTS
 
 # Keys an older run's config.json may hold that no longer exist: speed options that never changed
-# what was learned (stack_learners: the learners' stacked pass, slower on the card than the plain
-# updates and removed; benchmarks/RESULTS.md).
-RETIRED_KEYS = ("stack_learners",)
+# what was learned (benchmarks/RESULTS.md). stack_learners: the learners' stacked pass, slower on
+# the card than the plain updates and removed. stack_roles (top-level before it moved to speed) and
+# role_slots: one update of the acting role, its learner chosen per step or held in role slots; the
+# slots were faster on the card at 10 and 100 seeds and are the only layout since 2026-12-22.
+RETIRED_KEYS = ("stack_learners", "stack_roles", "speed.stack_roles", "speed.role_slots")
+
+
+def without_retired(config: dict) -> dict:
+    """A saved config's dict without :data:`RETIRED_KEYS` (dotted: a section's field)."""
+    config = {k: v for k, v in config.items() if k not in RETIRED_KEYS}
+    for key in RETIRED_KEYS:
+        section, _, name = key.partition(".")
+        if name and isinstance(config.get(section), dict):
+            config[section] = {k: v for k, v in config[section].items() if k != name}
+    return config
 
 
 # On 2026-12-18 the point-mass mazes took Table II's scale under the paper's names; the layouts runs
@@ -76,7 +88,7 @@ def saved_run(run_dir: Path) -> tuple[Config, Config]:
     """A run directory's saved config, and the same with ``buffer.capacity`` pinned to the buffers
     it allocated (so restoring with more steps never grows them). ConfigError if it is no run."""
     meta = read_meta(run_dir)
-    saved = from_dict({k: v for k, v in meta["config"].items() if k not in RETIRED_KEYS})
+    saved = from_dict(without_retired(meta["config"]))
     return saved, with_buffer_capacity(saved, meta["derived"]["buffer_capacity"])
 
 
