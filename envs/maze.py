@@ -48,7 +48,8 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
     # Four routes into the goal in the middle of a 3x3 room, with the plus's four arm tips (13 cells):
     # several paths from most valid states, as the paper says of every task but 1way; the initial state
     # is the top tip, 2 cells out. Chosen on 2026-12-22 from three screened layouts as the one where
-    # ResetRL fell behind OracleRL (results/cpu_2026-12-22_4way_screen/); its shortest-path controller
+    # ResetRL fell behind OracleRL on the CPU preset (results/cpu_2026-12-22_4way_screen/); at the
+    # paper's settings it keeps up (results/h100_2026-12-22_table2_4way/). Its shortest-path controller
     # needs 1.02x Table II's OracleRL steps.
     "4way": (
         "#######",
