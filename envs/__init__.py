@@ -35,6 +35,8 @@ _REGISTRY: dict[str, Callable[[], Env]] = {
     "maze2d_4way": lambda: Maze2d("4way"),
     "maze2d_4way_plus": lambda: Maze2d("4way_plus"),
     "maze2d_4way_room": lambda: Maze2d("4way_room"),
+    "maze2d_4way_room_tail": lambda: Maze2d("4way_room_tail"),
+    "maze2d_4way_diamond_tail": lambda: Maze2d("4way_diamond_tail"),
     "maze2d_1way_long": lambda: Maze2d("1way_long"),
     "maze2d_2way_long": lambda: Maze2d("2way_long"),
     "maze2d_4way_long": lambda: Maze2d("4way_long"),

@@ -68,6 +68,29 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "#...#",
         "#####",
     ),
+    # Screening candidates (2026-12-22) with a 3-cell tail corridor out to the initial state, so that a
+    # random policy from it seldom finds the goal (8-10% of 500-step episodes, where the diamond's tip
+    # gives 42%), at 1.3x Table II's scale (results/h100_2026-12-22_table2_4way/): the room's, from its
+    # top-left corner, and the diamond's, from its top tip.
+    "4way_room_tail": (
+        "#######",
+        "#..####",
+        "##.####",
+        "##...##",
+        "##.G.##",
+        "##...##",
+        "#######",
+    ),
+    "4way_diamond_tail": (
+        "#######",
+        "#...###",
+        "###.###",
+        "##...##",
+        "#..G..#",
+        "##...##",
+        "###.###",
+        "#######",
+    ),
     # maze2d_4way until 2026-12-22 (the runs of results/h100_2026-12-21/): four arms of 2 cells from the
     # goal in the middle, one path from each cell. An untrained policy solved about half its starts
     # (0.48), ResetRL 0.98 at 72k steps.

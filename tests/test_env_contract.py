@@ -17,6 +17,8 @@ SIZES = {
     "maze2d_4way": (4, 2, 500, 0.01),
     "maze2d_4way_plus": (4, 2, 500, 0.01),
     "maze2d_4way_room": (4, 2, 500, 0.01),
+    "maze2d_4way_room_tail": (4, 2, 500, 0.01),
+    "maze2d_4way_diamond_tail": (4, 2, 500, 0.01),
     "maze2d_1way_long": (4, 2, 500, 0.01),
     "maze2d_2way_long": (4, 2, 500, 0.01),
     "maze2d_4way_long": (4, 2, 500, 0.01),
