@@ -31,7 +31,7 @@ import sys
 
 import jax
 import jax.numpy as jnp
-from throughput import cost_of  # beside this script
+from throughput import donated_cost  # beside this script
 
 from arl_jax import config as config_lib
 from arl_jax.algorithm import buffer as buffer_lib
@@ -39,11 +39,6 @@ from arl_jax.algorithm.trainer import RoleSlots, Trainer
 from arl_jax.learners.sac import Transition
 from arl_jax.run.host import compile_and_time, median, versions
 from arl_jax.trees import select_tree
-
-
-def _cost(fn, carry) -> dict:
-    """XLA's cost analysis of one call of ``fn`` (carry -> carry), its carry donated as when timed."""
-    return cost_of(jax.jit(fn, donate_argnums=0).lower(carry).compile())
 
 
 def _time(fn, carry, chunk: int, repeats: int) -> dict:
@@ -235,7 +230,7 @@ def main(argv=None) -> int:
     alternatives, step_parts = parts(trainer, jax.tree.map(lambda x: x[0], state), args.switch_every)
     for name, (fn, carry) in [*step_parts.items(), *alternatives.items()]:
         batched = jax.tree.map(lambda x: jnp.broadcast_to(x, (args.seeds, *jnp.shape(x))).copy(), carry)
-        result = _cost(fn, batched) if args.cost else _time(fn, batched, args.chunk, args.repeats)
+        result = donated_cost(fn, batched) if args.cost else _time(fn, batched, args.chunk, args.repeats)
         row = {
             "benchmark": "step_breakdown_cost" if args.cost else "step_breakdown",
             "part": name,

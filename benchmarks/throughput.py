@@ -197,13 +197,19 @@ def cost(cfg: config_lib.Config) -> dict:
     carry = jax.eval_shape(lambda: jax.vmap(trainer.chunk_carry)(trainer.init_all()))
 
     def analysed():
-        return cost_of(jax.jit(jax.vmap(trainer.chunk_step), donate_argnums=0).lower(carry).compile())
+        return donated_cost(jax.vmap(trainer.chunk_step), carry)
 
     row = analysed()
     if trainer.role_slots:
         with mock.patch.object(RoleSlots, "acting_as", lambda slots, forward_now: slots):
             row["bytes_without_role_change_per_step"] = analysed()["bytes_per_step"]
     return row
+
+
+def donated_cost(fn, carry) -> dict:
+    """XLA's cost analysis of one call of ``fn`` (carry -> carry), its carry donated as a run's
+    chunk donates its state."""
+    return cost_of(jax.jit(fn, donate_argnums=0).lower(carry).compile())
 
 
 def cost_of(compiled) -> dict:

@@ -16,6 +16,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+# The 4way: a 3x3 room round the goal with the plus's four arm tips (see LAYOUTS["4way"]).
+_DIAMOND = (
+    "#######",
+    "###.###",
+    "##...##",
+    "#..G..#",
+    "##...##",
+    "###.###",
+    "#######",
+)
+
 LAYOUTS: dict[str, tuple[str, ...]] = {
     # D4RL's U-maze (maze2d-umaze): one route of 7 cells, the far end 6 cells from the goal.
     "umaze": (
@@ -51,15 +62,7 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
     # ResetRL fell behind OracleRL on the CPU preset (results/cpu_2026-12-22_4way_screen/); at the
     # paper's settings it keeps up (results/h100_2026-12-22_table2_4way/). Its shortest-path controller
     # needs 1.02x Table II's OracleRL steps.
-    "4way": (
-        "#######",
-        "###.###",
-        "##...##",
-        "#..G..#",
-        "##...##",
-        "###.###",
-        "#######",
-    ),
+    "4way": _DIAMOND,
     # Screened beside it: the 3x3 room alone (two shortest paths from each corner); ResetRL kept up.
     "4way_room": (
         "#####",
@@ -81,16 +84,7 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "##...##",
         "#######",
     ),
-    "4way_diamond_tail": (
-        "#######",
-        "#...###",
-        "###.###",
-        "##...##",
-        "#..G..#",
-        "##...##",
-        "###.###",
-        "#######",
-    ),
+    "4way_diamond_tail": ("#######", "#...###", *_DIAMOND[1:]),
     # maze2d_4way until 2026-12-22 (the runs of results/h100_2026-12-21/): four arms of 2 cells from the
     # goal in the middle, one path from each cell. An untrained policy solved about half its starts
     # (0.48), ResetRL 0.98 at 72k steps.
