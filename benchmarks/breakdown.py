@@ -163,7 +163,9 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
         "env_step": (v(env_step), (state.env, key)),
         "sample_2_batches": (v(sample), ((state.forward_buffer, state.reset_buffer), jnp.float32(0), key)),
         "write_2_buffers": (v(write), ((state.forward_buffer, state.reset_buffer), key)),
-        "full_step": (v(lambda s: trainer.step(s)[0]), state),
+        # The step as a chunk's loop runs it (its carry in role slots), not Trainer.step: a chunk of one
+        # step would trade the slots in and out on every step (1.097 against 0.887 ms on an H100).
+        "full_step": (v(lambda c: trainer.chunk_step(c)[0]), trainer.chunk_carry(state)),
     }
 
 
