@@ -16,7 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-# The 4way: a 3x3 room round the goal with the plus's four arm tips (see LAYOUTS["4way"]).
+# A 3x3 room round the goal with the plus's four arm tips (LAYOUTS["4way_diamond"]); the 4way is it
+# with a tail.
 _DIAMOND = (
     "#######",
     "###.###",
@@ -56,13 +57,18 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "#G..#",
         "#####",
     ),
-    # Four routes into the goal in the middle of a 3x3 room, with the plus's four arm tips (13 cells):
-    # several paths from most valid states, as the paper says of every task but 1way; the initial state
-    # is the top tip, 2 cells out. Chosen on 2026-12-22 from three screened layouts as the one where
-    # ResetRL fell behind OracleRL on the CPU preset (results/cpu_2026-12-22_4way_screen/); at the
-    # paper's settings it keeps up (results/h100_2026-12-22_table2_4way/). Its shortest-path controller
-    # needs 1.02x Table II's OracleRL steps.
-    "4way": _DIAMOND,
+    # Four routes into the goal in the middle of a 3x3 room with the plus's four arm tips, and a 3-cell
+    # tail corridor from the top tip out to the initial state (16 cells): several paths from most valid
+    # states, as the paper says of every task but 1way, and a far end from which a random policy seldom
+    # finds the goal (10% of 500-step episodes). Chosen on 2026-12-22 as the one of five 4way layouts
+    # run at the paper's settings where ResetRL stays behind OracleRL, as in Table II
+    # (results/h100_2026-12-22_tail_layouts/). The tail costs Table II's scale: its shortest-path
+    # controller needs 1.30x Table II's OracleRL steps.
+    "4way": ("#######", "#...###", *_DIAMOND[1:]),
+    # maze2d_4way from 2026-12-22 until the tail was added: the diamond alone at Table II's scale (1.02x),
+    # the initial state the top tip, 2 cells out. ResetRL kept up with OracleRL on it at the paper's
+    # settings (results/h100_2026-12-22_table2_4way/).
+    "4way_diamond": _DIAMOND,
     # Screened beside it: the 3x3 room alone (two shortest paths from each corner); ResetRL kept up.
     "4way_room": (
         "#####",
@@ -71,10 +77,9 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "#...#",
         "#####",
     ),
-    # Screening candidates (2026-12-22) with a 3-cell tail corridor out to the initial state, so that a
-    # random policy from it seldom finds the goal (8-10% of 500-step episodes, where the diamond's tip
-    # gives 42%), at 1.3x Table II's scale (results/h100_2026-12-22_table2_4way/): the room's, from its
-    # top-left corner, and the diamond's, from its top tip.
+    # Screened beside the 4way (2026-12-22): the room with a 3-cell tail from its top-left corner (a random
+    # policy from its end finds the goal in 8% of episodes; 1.31x Table II's scale). ResetRL fell behind
+    # OracleRL on the way and caught up by 240k steps (results/h100_2026-12-22_tail_layouts/).
     "4way_room_tail": (
         "#######",
         "#..####",
@@ -84,7 +89,6 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "##...##",
         "#######",
     ),
-    "4way_diamond_tail": ("#######", "#...###", *_DIAMOND[1:]),
     # maze2d_4way until 2026-12-22 (the runs of results/h100_2026-12-21/): four arms of 2 cells from the
     # goal in the middle, one path from each cell. An untrained policy solved about half its starts
     # (0.48), ResetRL 0.98 at 72k steps.

@@ -85,21 +85,22 @@ def test_the_speed_options_are_one_section_and_their_old_top_level_keys_still_lo
 
 def test_a_saved_run_is_read_as_the_maze_it_trained_on(tmp_path):
     """A run's config.json names its env as it was called then; its recorded layout says which maze
-    that is now (the plus left maze2d_4way for maze2d_4way_plus; before 2026-12-18 no layout was
-    recorded and the mazes were the _long ones)."""
+    that is now (the plus left maze2d_4way for maze2d_4way_plus and the diamond for maze2d_4way_diamond;
+    the diamond with a tail was screened as maze2d_4way_diamond_tail and is maze2d_4way; before
+    2026-12-18 no layout was recorded and the mazes were the _long ones)."""
     import json
 
     from arl_jax.run.saved import read_meta
     from envs.maze import LAYOUTS
 
-    def env_read(layout):
+    def env_read(layout, env="maze2d_4way"):
         (tmp_path / "config.json").write_text(
-            json.dumps(
-                {"config": {"env": "maze2d_4way"}, "env": {} if layout is None else {"layout": layout}}
-            )
+            json.dumps({"config": {"env": env}, "env": {} if layout is None else {"layout": layout}})
         )
         return read_meta(tmp_path)["config"]["env"]
 
     assert env_read(list(LAYOUTS["4way_plus"])) == "maze2d_4way_plus"
+    assert env_read(list(LAYOUTS["4way_diamond"])) == "maze2d_4way_diamond"
     assert env_read(list(LAYOUTS["4way"])) == "maze2d_4way"
+    assert env_read(list(LAYOUTS["4way"]), env="maze2d_4way_diamond_tail") == "maze2d_4way"
     assert env_read(None) == "maze2d_4way_long"

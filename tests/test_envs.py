@@ -107,11 +107,11 @@ def test_uniform_valid_states_cover_free_cells(name):
 ROUTES = {
     "1way": (8, 1, (1, 1), (3, 2), 7, 1),  # one corridor
     "2way": (8, 2, (3, 1), (1, 3), 4, 2),  # a ring: the far corner is 4 cells away either way round
-    "4way": (13, 4, (3, 3), (1, 3), 2, 1),  # a room round the goal and four tips; the top tip first
+    "4way": (16, 4, (4, 3), (1, 1), 5, 1),  # the diamond and a 3-cell tail from its top tip
+    "4way_diamond": (13, 4, (3, 3), (1, 3), 2, 1),  # a room round the goal and four tips; the top tip first
     "4way_room": (9, 4, (2, 2), (1, 1), 2, 2),  # a 3x3 room round the goal: the corners tie, two paths each
     "4way_plus": (9, 4, (3, 3), (1, 3), 2, 1),  # four arms of 2 cells; the arm ends tie: the top one
     "4way_room_tail": (12, 4, (4, 3), (1, 1), 5, 2),  # the room and a 3-cell tail from its corner
-    "4way_diamond_tail": (16, 4, (4, 3), (1, 1), 5, 1),  # the diamond and a 3-cell tail from its tip
     "umaze": (7, 1, (1, 1), (3, 1), 6, 1),  # D4RL's U-maze
     "1way_long": (17, 1, (1, 1), (5, 5), 16, 1),
     "2way_long": (14, 2, (1, 1), (4, 5), 7, 2),

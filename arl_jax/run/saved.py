@@ -76,7 +76,8 @@ def read_meta(run_dir: Path) -> dict:
 
 def maze_env_of(env: str, recorded_layout: list[str]) -> str:
     """The point-mass env a run recorded as ``env`` with ``recorded_layout`` trained on: ``env``, or
-    the name its layout has taken since (maze2d_4way's plus became maze2d_4way_plus on 2026-12-22)."""
+    the name its layout has taken since (on 2026-12-22 maze2d_4way's plus became maze2d_4way_plus, then
+    its diamond maze2d_4way_diamond)."""
     registered = set(envs.names())
     for name, rows in LAYOUTS.items():
         if list(rows) == list(recorded_layout) and f"maze2d_{name}" in registered:
