@@ -60,7 +60,7 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
     # Four routes into the goal in the middle of a 3x3 room with the plus's four arm tips, and a 3-cell
     # tail corridor from the top tip out to the initial state (16 cells): several paths from most valid
     # states, as the paper says of every task but 1way, and a far end from which a random policy seldom
-    # finds the goal (10% of 500-step episodes). Chosen on 2026-12-22 as the one of five 4way layouts
+    # finds the goal (10% of 500-step episodes). Chosen on 2026-12-22 as the one of four 4way layouts
     # run at the paper's settings where ResetRL stays behind OracleRL, as in Table II
     # (results/h100_2026-12-22_tail_layouts/). The tail costs Table II's scale: its shortest-path
     # controller needs 1.30x Table II's OracleRL steps.

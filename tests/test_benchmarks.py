@@ -124,7 +124,7 @@ def test_each_table2_maze_is_sized_to_table2(name, capsys):
     assert maze_scale.main(["--env", name]) == 0
     (row,) = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
     assert row["controller_sr"] == 1.0
-    # 4way's tail puts it 30% over: of the five 4way layouts run at the paper's settings, the one
+    # 4way's tail puts it 30% over: of the four 4way layouts run at the paper's settings, the one
     # where ResetRL stays behind OracleRL (results/h100_2026-12-22_tail_layouts/).
     assert 0.65 <= row["ratio_to_paper"] <= (1.31 if name == "maze2d_4way" else 1.0), row
 

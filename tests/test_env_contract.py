@@ -34,7 +34,15 @@ def test_every_env_is_listed():
         envs.make("maze3d")
 
 
-@pytest.mark.parametrize("name", sorted(SIZES))
+# The screened 4way layouts and the _long mazes are the point mass of maze2d_1way/2way/4way in other
+# layouts (the layouts' own checks are tests/test_envs.py's, without a compile): slow.
+SAME_CLASS = {"maze2d_4way_diamond", "maze2d_4way_plus", "maze2d_4way_room", "maze2d_4way_room_tail"}
+SAME_CLASS |= {n for n in SIZES if n.endswith("_long")}
+
+
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n in SAME_CLASS else n for n in sorted(SIZES)]
+)
 def test_the_contract(name):
     check_contract(envs.make(name), name, SIZES[name])
 
@@ -79,9 +87,9 @@ def check_contract(env: envs.Env, name: str, sizes: tuple[int, int, int, float])
 
 
 @pytest.mark.parametrize(
-    "name",  # the ant's and the claw's compiles take about 30 s each: slow
+    "name",  # the ant's and the claw's compiles take about 30 s each: slow; the smallest maze's less
     [
-        "maze2d_4way",
+        "maze2d_1way",
         pytest.param("antmaze_4way", marks=pytest.mark.slow),
         pytest.param("dclaw_turn", marks=pytest.mark.slow),
     ],

@@ -100,10 +100,11 @@ def _start(run):  # a run too long to end before it is stopped
 
 @pytest.mark.parametrize("signals", [1, 2], ids=["one signal", "a second one"])
 def test_signals_while_it_compiles_never_crash_or_lie(tmp_path, signals):
-    """Five runs, each sent Ctrl-C between 0 and 2 s after its run directory appears (tracing and
-    compiling), and with ``signals=2`` Ctrl-C again 0.3 s later: every one exits 130 without a
-    traceback or a crash, and what it says matches what it left."""
-    runs = [tmp_path / f"run{i}" for i in range(5)]
+    """Three runs, sent Ctrl-C 0, 1 and 2 s after its run directory appears (tracing and compiling),
+    and with ``signals=2`` Ctrl-C again 0.3 s later: every one exits 130 without a traceback or a
+    crash, and what it says matches what it left. (Three, not more: each compiles at once on the
+    tests' two cores.)"""
+    runs = [tmp_path / f"run{i}" for i in range(3)]
     procs = [_start(run) for run in runs]
     pending = dict(zip(runs, procs, strict=True))
     deadline = time.time() + 900  # a bound against a hang: the waits follow the runs
@@ -113,7 +114,7 @@ def test_signals_while_it_compiles_never_crash_or_lie(tmp_path, signals):
             if proc.poll() is not None:
                 del pending[run]
             elif (run / "config.json").exists() and run not in sent:
-                sent[run] = time.time() + 0.5 * runs.index(run)  # 0, 0.5, ..., 2 s later
+                sent[run] = time.time() + 1.0 * runs.index(run)  # 0, 1, 2 s later
             elif run in sent and time.time() >= sent[run]:
                 proc.send_signal(signal.SIGINT)
                 if signals == 2:

@@ -164,11 +164,14 @@ def test_role_slots_and_an_unrolled_loop_equal_the_plain_step():
     # A short warm-up, so that both roles' buffers fill a batch and both roles learn.
     band = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9", "warmup_steps=10"]
     slotted = Trainer(config_lib.load("tiny", band))
-    both = both_roles_updated(config_lib.load("tiny", band))
+    # The reference also unrolls its loop (scan_unroll, a speed option: the same steps), so that one
+    # compile fewer checks both.
+    both = both_roles_updated(config_lib.load("tiny", [*band, "scan_unroll=2"]))
     assert slotted.role_slots
     init = slotted.init_all()
     # Role slots: the acting role's state updated where it lies, the slots traded when the role
-    # changes (some seeds change roles within these 100 steps, others never do).
+    # changes (some seeds change roles within these 100 steps, others never do). XLA may fuse across
+    # the unrolled steps, which moves the last float bits: close, not equal.
     a, metrics_a = jax.jit(jax.vmap(slotted.chunk))(init)
     b, metrics_b = jax.jit(jax.vmap(both.chunk))(init)
     assert int(a.counters.env_steps[0]) == 100 and float(jnp.mean(a.counters.reset_steps)) > 0
@@ -188,12 +191,6 @@ def test_role_slots_and_an_unrolled_loop_equal_the_plain_step():
         assert max(jax.tree.leaves(moved)) > 1e-4, role
     # Different sizes per role: both are updated.
     assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).role_slots
-
-    # scan_unroll is a speed option: the same steps, so the same trials and states (XLA may fuse
-    # across the unrolled steps, which moves the last float bits).
-    c, _ = jax.jit(jax.vmap(Trainer(config_lib.load("tiny", [*band, "scan_unroll=2"])).chunk))(init)
-    chex.assert_trees_all_equal(a.counters, c.counters)
-    chex.assert_trees_all_close(a, c, rtol=1e-4, atol=1e-5)
 
 
 def test_auto_compute_dtype_is_bfloat16_on_a_gpu_only_and_a_run_records_the_one_it_used():
