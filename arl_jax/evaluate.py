@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
 @functools.lru_cache(maxsize=4)
 def _evaluation(trainer: Trainer, episodes: int):
     """AS, SR and the critic's bias of every seed, jitted once per trainer (trainer_for) and size."""
-    return jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s, k, episodes)))
+    return jax.jit(lambda s, k: trainer.evaluate(s, k, episodes))
 
 
 @functools.lru_cache(maxsize=4)

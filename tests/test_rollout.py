@@ -28,7 +28,13 @@ def test_soft_return_counts_each_discounted_reward_and_every_later_entropy_term(
     still = lambda obs, key: (jnp.zeros((obs.shape[0], env.action_size)), jnp.full(obs.shape[0], logp))  # noqa: E731
     states = _goal_and_far_states(env)
     value = soft_return(
-        env, still, states, jnp.zeros((2, env.action_size)), jax.random.PRNGKey(1), discount, weight, horizon
+        env,
+        still,
+        states,
+        jnp.zeros((2, env.action_size)),
+        jax.random.split(jax.random.PRNGKey(1), horizon),
+        discount,
+        weight,
     )
     t = np.arange(horizon)
     rewards = np.sum(discount**t)  # r_1 .. r_H, all 1 while the ball rests on the goal

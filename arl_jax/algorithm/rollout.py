@@ -73,17 +73,21 @@ def evaluate_policy_episodes(
     out, episodes_of = {}, {}
     for i, name in enumerate(keys):
         mine = first[i * episodes : (i + 1) * episodes]
-        won = mine <= horizon
-        out[name] = {
-            "avg_steps": jnp.mean(jnp.minimum(mine, horizon).astype(jnp.float32)),
-            "success_rate": jnp.mean(won.astype(jnp.float32)),
-            # The other reading of "average episode steps": over the successful episodes only
-            # (NaN if none succeeded); Table II's rows fit one or the other (docs/paper.md).
-            "success_steps": jnp.sum(jnp.where(won, mine, 0))
-            / jnp.where(jnp.any(won), jnp.sum(won), jnp.nan),
-        }
-        episodes_of[name] = (starts[i], won)
+        out[name] = episode_metrics(mine, horizon)
+        episodes_of[name] = (starts[i], mine <= horizon)
     return out, episodes_of
+
+
+def episode_metrics(first: jax.Array, horizon: int) -> dict[str, jax.Array]:
+    """AS, SR and AS over the successful episodes from :func:`rollout_first_success`'s ``[E]``."""
+    won = first <= horizon
+    return {
+        "avg_steps": jnp.mean(jnp.minimum(first, horizon).astype(jnp.float32)),
+        "success_rate": jnp.mean(won.astype(jnp.float32)),
+        # The other reading of "average episode steps": over the successful episodes only (NaN if
+        # none succeeded); Table II's rows fit one or the other (docs/paper.md).
+        "success_steps": jnp.sum(jnp.where(won, first, 0)) / jnp.where(jnp.any(won), jnp.sum(won), jnp.nan),
+    }
 
 
 def by_distance(distance: jax.Array, values: dict[str, jax.Array], bins: int) -> dict[str, jax.Array]:
@@ -111,16 +115,16 @@ def soft_return(
     sample: Callable[[jax.Array, jax.Array], tuple[jax.Array, jax.Array]],
     states: EnvState,
     first_action: jax.Array,
-    key: jax.Array,
+    step_keys: jax.Array,
     discount: float,
     entropy_weight: jax.Array,
-    horizon: int,
 ) -> jax.Array:
     """The Monte-Carlo value of taking ``first_action`` in each of a batch of states and following
     ``sample`` after, as a SAC critic's target defines it: sum over t >= 0 of discount^t r_{t+1},
     minus ``entropy_weight`` times the sum over t >= 1 of discount^t log pi(a_t | s_t), with the sparse
     reward r = 1(s in G) and no terminal (Algorithm 1's trials do not end at the goal). ``sample``
-    maps (obs [E, d], key) to (actions, log-probabilities); ``[E]`` float32, cut off at ``horizon``.
+    maps (obs [E, d], one of ``step_keys``) to (actions, log-probabilities); ``[E]`` float32, cut off
+    after ``len(step_keys)`` steps.
 
     A critic's Q at the same state and action minus this is its bias: positive where it
     overestimates what its own policy earns."""
@@ -134,7 +138,7 @@ def soft_return(
         return (state, action, weight * discount, value), None
 
     start = (states, first_action, jnp.float32(1.0), jnp.zeros(first_action.shape[0], jnp.float32))
-    return jax.lax.scan(body, start, jax.random.split(key, horizon))[0][3]
+    return jax.lax.scan(body, start, step_keys)[0][3]
 
 
 def trial_outcome(

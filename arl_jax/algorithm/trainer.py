@@ -44,7 +44,13 @@ from arl_jax.algorithm.curriculum import (
     Signals,
     program_groups,
 )
-from arl_jax.algorithm.rollout import by_distance, evaluate_policy_episodes, soft_return, soft_return_horizon
+from arl_jax.algorithm.rollout import (
+    by_distance,
+    episode_metrics,
+    rollout_first_success,
+    soft_return,
+    soft_return_horizon,
+)
 from arl_jax.algorithm.sharding import seed_sharding
 from arl_jax.config import Config, buffer_capacity, concrete_dtype, derived, with_buffer_capacity
 from arl_jax.learners.discriminator import Discriminator, DiscriminatorState
@@ -692,30 +698,56 @@ class Trainer:
         state, metrics, slots = self._step(self.chunk_state(carry), carry[1])
         return (state, slots), metrics
 
-    def evaluate(self, state: TrainState, key: jax.Array, episodes: int | None = None) -> dict:
-        """AS and SR of one seed's deterministic forward policy over ``episodes`` (default
+    def evaluate(self, states: TrainState, keys: jax.Array, episodes: int | None = None) -> dict:
+        """Every seed's AS and SR of its deterministic forward policy over ``episodes`` (default
         ``cfg.eval_episodes``) from uniform valid states (the paper's metrics, ``eval/``) and from the
-        task's initial distribution (EARL's deployed evaluation, ``eval_deployed/``); and the forward
-        critic's Q at uniform valid states against what its policy earns from them
-        (:meth:`forward_critic_check`)."""
-        params = state.forward.actor_params
+        task's initial distribution (EARL's deployed evaluation, ``eval_deployed/``); the forward
+        critic's Q at uniform valid states against what its policy earns from them (``eval/forward_q``,
+        ``eval/forward_q_bias``); and C's calibration (:meth:`calibration`). ``states`` and ``keys``
+        are the seeds' (batched), each value ``[seeds]``; a seed's values depend on its state and key
+        alone. The env steps all seeds' episodes as one batch: a vmap over seeds around the rollouts'
+        vmap over episodes would batch the traced MJX step twice, which doubles the trace."""
         episodes = episodes or self.cfg.eval_episodes
-        key_valid, key_initial, key_critic = jax.random.split(key, 3)
-        results, episodes_of = evaluate_policy_episodes(
-            self.env,
-            lambda obs: self.forward_sac.deterministic_action(params, obs),
-            {"valid": key_valid, "initial": key_initial},
-            episodes,
-            self.env.max_episode_steps,
+        env, sac, seeds = self.env, self.forward_sac, keys.shape[0]
+        horizon, discount = env.max_episode_steps, sac.cfg.discount
+        actor = states.forward.actor_params
+
+        def flat(tree):  # [seeds, E, ...] -> [seeds * E, ...]
+            return jax.tree.map(lambda x: x.reshape(x.shape[0] * x.shape[1], *x.shape[2:]), tree)
+
+        def by_seed(tree):  # the inverse
+            return jax.tree.map(lambda x: x.reshape(seeds, x.shape[0] // seeds, *x.shape[1:]), tree)
+
+        def draw(params, key):  # one seed's starts, the critic check's first actions, its keys
+            key_valid, key_initial, key_critic = jax.random.split(key, 3)
+            valid = jax.vmap(env.sample_valid_state)(jax.random.split(key_valid, episodes))
+            initial = jax.vmap(env.sample_initial_state)(jax.random.split(key_initial, episodes))
+            key_start, key_act, key_return = jax.random.split(key_critic, 3)
+            checked = jax.vmap(env.sample_valid_state)(jax.random.split(key_start, episodes))
+            action = sac.sample_action(params, checked.obs, key_act)
+            step_keys = jax.random.split(key_return, soft_return_horizon(discount))
+            return valid, initial, checked, action, step_keys, jax.random.fold_in(key_valid, 1)
+
+        valid, initial, checked, action, step_keys, key_calibration = jax.vmap(draw)(actor, keys)
+        both = jax.tree.map(lambda v, i: jnp.concatenate([v, i], axis=1), valid, initial)
+        first = by_seed(
+            rollout_first_success(
+                env,
+                lambda obs: flat(jax.vmap(sac.deterministic_action)(actor, by_seed(obs))),
+                flat(both),
+                horizon,
+            )
         )
+        results = {
+            prefix: jax.vmap(lambda f: episode_metrics(f, horizon))(part)
+            for prefix, part in (("eval", first[:, :episodes]), ("eval_deployed", first[:, episodes:]))
+        }
+
+        won = first[:, :episodes] <= horizon
         return {
-            **{
-                f"{prefix}/{m}": v
-                for prefix, name in (("eval", "valid"), ("eval_deployed", "initial"))
-                for m, v in results[name].items()
-            },
-            **self.forward_critic_check(state, key_critic, episodes),
-            **self.calibration(state, *episodes_of["valid"], jax.random.fold_in(key_valid, 1)),
+            **{f"{prefix}/{m}": v for prefix, values in results.items() for m, v in values.items()},
+            **self._forward_critic_check(states, checked, action, step_keys),
+            **jax.vmap(self.calibration)(states, valid, won, key_calibration),
         }
 
     def calibration(self, state: TrainState, starts: envs.EnvState, success: jax.Array, key) -> dict:
@@ -734,29 +766,33 @@ class Trainer:
         )
         return {f"calibration/{k}": v for k, v in binned.items()}
 
-    def forward_critic_check(self, state: TrainState, key: jax.Array, episodes: int) -> dict:
-        """``eval/forward_q``: the forward critic's mean Q(s, a), a ~ pi_f, over uniform valid states;
-        ``eval/forward_q_bias``: that minus the Monte-Carlo soft return of the same (s, a) under the
-        forward policy (:func:`rollout.soft_return`). A bias that grows while the policy's return
-        falls is the critic overestimating where its data no longer reach."""
-        sac, hyper = self.forward_sac, self.forward_sac.hyper()
-        key_start, key_act, key_return = jax.random.split(key, 3)
-        starts = jax.vmap(self.env.sample_valid_state)(jax.random.split(key_start, episodes))
-        params = state.forward.actor_params
-        action = sac.sample_action(params, starts.obs, key_act)
-        q = sac.q_value(state.forward.critic_params, starts.obs, action)
-        discount = sac.cfg.discount
-        mc = soft_return(
-            self.env,
-            lambda obs, k: sac.sample_with_logp(params, obs, k),
-            starts,
-            action,
-            key_return,
-            discount,
-            hyper.alpha * hyper.entropy_backup,
-            soft_return_horizon(discount),
-        )
-        return {"eval/forward_q": jnp.mean(q), "eval/forward_q_bias": jnp.mean(q - mc)}
+    def _forward_critic_check(self, states: TrainState, starts, action, step_keys) -> dict:
+        """``eval/forward_q``: each seed's forward critic's mean Q(s, a) over ``starts`` and
+        ``action`` (``[seeds, E]``, a ~ pi_f); ``eval/forward_q_bias``: that minus the Monte-Carlo soft
+        return of the same (s, a) under the forward policy (:func:`rollout.soft_return`, stepped with
+        ``step_keys`` ``[seeds, steps]``), all seeds' episodes one batch as in :meth:`evaluate`. A
+        bias that grows while the policy's return falls is the critic overestimating where its data
+        no longer reach."""
+        sac, hyper, seeds = self.forward_sac, self.forward_sac.hyper(), step_keys.shape[0]
+        actor = states.forward.actor_params
+
+        def flat(x):
+            return x.reshape(x.shape[0] * x.shape[1], *x.shape[2:])
+
+        def sample(obs, keys_now):  # keys_now: [seeds, key], each seed's for this step
+            obs = obs.reshape(seeds, -1, obs.shape[-1])
+            a, logp = jax.vmap(sac.sample_with_logp)(actor, obs, keys_now)
+            return flat(a), flat(logp)
+
+        weight = hyper.alpha * hyper.entropy_backup
+        flat_starts = jax.tree.map(flat, starts)
+        steps = jnp.swapaxes(step_keys, 0, 1)
+        mc = soft_return(self.env, sample, flat_starts, flat(action), steps, sac.cfg.discount, weight)
+        q = jax.vmap(sac.q_value)(states.forward.critic_params, starts.obs, action)
+        return {
+            "eval/forward_q": jnp.mean(q, axis=1),
+            "eval/forward_q_bias": jnp.mean(q - mc.reshape(q.shape), axis=1),
+        }
 
     def curriculum_grid(self, state: TrainState, probe: envs.EnvState, key: jax.Array) -> jax.Array:
         """C(s, a) over probe states ``[P]``, with a ~ pi_r(.|s) as the curriculum scores it."""

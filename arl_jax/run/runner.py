@@ -245,7 +245,7 @@ class Programs:
         grid_specs = (sharding.SEEDS, sharding.REPLICATED, sharding.SEEDS)
         return cls(
             chunk=jax.jit(sharding.per_device(run, mesh), donate_argnums=0),
-            evaluate=jax.jit(sharding.per_device(jax.vmap(trainer.evaluate), mesh)),
+            evaluate=jax.jit(sharding.per_device(trainer.evaluate, mesh)),
             score_grid=jax.jit(
                 sharding.per_device(
                     jax.vmap(trainer.curriculum_grid, (0, None, 0)), mesh, in_specs=grid_specs
