@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import gc
 import logging
 import os
 import shutil
@@ -96,8 +97,11 @@ def _quiet() -> Iterator[None]:
                 yield
             except BaseException:
                 # A failed read leaves TensorStore callbacks running on Orbax's event-loop threads for
-                # a moment (they print "Event loop is closed" tracebacks): let them print here.
+                # a moment (they print "Event loop is closed" tracebacks): let them print here. Its
+                # failed asyncio tasks say "Task exception was never retrieved" when collected, which
+                # on a loaded machine came after this block: collect them here too.
                 time.sleep(FAILED_READ_SETTLE_S)
+                gc.collect()
                 raise
             finally:
                 sys.stderr.flush()
