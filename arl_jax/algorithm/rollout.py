@@ -54,28 +54,13 @@ def evaluate_policy(
     entry of ``keys``, each named by its distribution (``valid``: uniform valid states,
     ``initial``: the task's initial ones) and drawn with its key. All of them run as one batch of
     episodes: one rollout to trace and compile, whatever the number of distributions."""
-    out, _ = evaluate_policy_episodes(env, policy, keys, episodes, horizon)
-    return out
-
-
-def evaluate_policy_episodes(
-    env: Env,
-    policy: Callable[[jax.Array], jax.Array],
-    keys: dict[str, jax.Array],
-    episodes: int,
-    horizon: int,
-) -> tuple[dict[str, dict[str, jax.Array]], dict[str, tuple[EnvState, jax.Array]]]:
-    """:func:`evaluate_policy`'s metrics, and per distribution its episodes' start states and
-    whether each succeeded (``[episodes]`` bool)."""
     samplers = {"valid": env.sample_valid_state, "initial": env.sample_initial_state}
     starts = [jax.vmap(samplers[name])(jax.random.split(key, episodes)) for name, key in keys.items()]
     first = rollout_first_success(env, policy, jax.tree.map(lambda *x: jnp.concatenate(x), *starts), horizon)
-    out, episodes_of = {}, {}
-    for i, name in enumerate(keys):
-        mine = first[i * episodes : (i + 1) * episodes]
-        out[name] = episode_metrics(mine, horizon)
-        episodes_of[name] = (starts[i], mine <= horizon)
-    return out, episodes_of
+    return {
+        name: episode_metrics(first[i * episodes : (i + 1) * episodes], horizon)
+        for i, name in enumerate(keys)
+    }
 
 
 def episode_metrics(first: jax.Array, horizon: int) -> dict[str, jax.Array]:

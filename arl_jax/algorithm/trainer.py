@@ -57,7 +57,7 @@ from arl_jax.learners.discriminator import Discriminator, DiscriminatorState
 from arl_jax.learners.rnd import RND, RNDState
 from arl_jax.learners.sac import SAC, SACHyper, SACState, Transition
 from arl_jax.scopes import step_scope
-from arl_jax.trees import select_tree
+from arl_jax.trees import merge_seeds, select_tree, split_seeds
 
 __all__ = ["FORWARD", "RESET", "Counters", "TrainState", "Trainer"]
 
@@ -712,12 +712,6 @@ class Trainer:
         horizon, discount = env.max_episode_steps, sac.cfg.discount
         actor = states.forward.actor_params
 
-        def flat(tree):  # [seeds, E, ...] -> [seeds * E, ...]
-            return jax.tree.map(lambda x: x.reshape(x.shape[0] * x.shape[1], *x.shape[2:]), tree)
-
-        def by_seed(tree):  # the inverse
-            return jax.tree.map(lambda x: x.reshape(seeds, x.shape[0] // seeds, *x.shape[1:]), tree)
-
         def draw(params, key):  # one seed's starts, the critic check's first actions, its keys
             key_valid, key_initial, key_critic = jax.random.split(key, 3)
             valid = jax.vmap(env.sample_valid_state)(jax.random.split(key_valid, episodes))
@@ -730,13 +724,14 @@ class Trainer:
 
         valid, initial, checked, action, step_keys, key_calibration = jax.vmap(draw)(actor, keys)
         both = jax.tree.map(lambda v, i: jnp.concatenate([v, i], axis=1), valid, initial)
-        first = by_seed(
+        first = split_seeds(
             rollout_first_success(
                 env,
-                lambda obs: flat(jax.vmap(sac.deterministic_action)(actor, by_seed(obs))),
-                flat(both),
+                lambda obs: merge_seeds(jax.vmap(sac.deterministic_action)(actor, split_seeds(obs, seeds))),
+                merge_seeds(both),
                 horizon,
-            )
+            ),
+            seeds,
         )
         results = {
             prefix: jax.vmap(lambda f: episode_metrics(f, horizon))(part)
@@ -776,22 +771,18 @@ class Trainer:
         sac, hyper, seeds = self.forward_sac, self.forward_sac.hyper(), step_keys.shape[0]
         actor = states.forward.actor_params
 
-        def flat(x):
-            return x.reshape(x.shape[0] * x.shape[1], *x.shape[2:])
-
         def sample(obs, keys_now):  # keys_now: [seeds, key], each seed's for this step
-            obs = obs.reshape(seeds, -1, obs.shape[-1])
-            a, logp = jax.vmap(sac.sample_with_logp)(actor, obs, keys_now)
-            return flat(a), flat(logp)
+            return merge_seeds(jax.vmap(sac.sample_with_logp)(actor, split_seeds(obs, seeds), keys_now))
 
         weight = hyper.alpha * hyper.entropy_backup
-        flat_starts = jax.tree.map(flat, starts)
         steps = jnp.swapaxes(step_keys, 0, 1)
-        mc = soft_return(self.env, sample, flat_starts, flat(action), steps, sac.cfg.discount, weight)
+        mc = soft_return(
+            self.env, sample, merge_seeds(starts), merge_seeds(action), steps, sac.cfg.discount, weight
+        )
         q = jax.vmap(sac.q_value)(states.forward.critic_params, starts.obs, action)
         return {
             "eval/forward_q": jnp.mean(q, axis=1),
-            "eval/forward_q_bias": jnp.mean(q - mc.reshape(q.shape), axis=1),
+            "eval/forward_q_bias": jnp.mean(q - split_seeds(mc, seeds), axis=1),
         }
 
     def curriculum_grid(self, state: TrainState, probe: envs.EnvState, key: jax.Array) -> jax.Array:
