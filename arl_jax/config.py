@@ -182,6 +182,26 @@ class SpeedConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class PhysicsConfig:
+    """How the env's physics is simulated (``envs.PhysicsOptions``); unset keeps the env's own
+    setting (docs/environments.md has each env's, and why). The control period is the task's."""
+
+    impl: str = "jax"
+    """MJX implementation: jax (MJX's own, any device) or warp (MuJoCo Warp: a CUDA card, and
+    warp-lang installed: ``pip install 'mujoco-mjx[warp]'``)."""
+    substeps: int | None = None
+    """Physics steps per env step (the physics timestep is the control period over this)."""
+    integrator: str | None = None
+    """euler or implicitfast."""
+    iterations: int | None = None
+    """Newton iterations per physics step."""
+    ls_iterations: int | None = None
+    """Line-search steps per Newton iteration."""
+    contacts: str | None = None
+    """The env's named collision-pair set (antmaze: feet_walls or torso_walls)."""
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     """Everything a training run needs. Defaults are the paper's Table I."""
 
@@ -229,6 +249,8 @@ class Config:
     """Checkpointing."""
     speed: SpeedConfig = SpeedConfig()
     """How the step runs (chunks, unrolling, dtype, devices): speed, not the algorithm."""
+    physics: PhysicsConfig = PhysicsConfig()
+    """How the env is simulated (implementation, substeps, solver, contacts)."""
 
 
 def _field_types(cls) -> dict[str, Any]:

@@ -183,6 +183,26 @@ def start_together(folder: str, count: int, round_name: str, timeout_s: float = 
     return wait
 
 
+def take_turn(lock_path: str):
+    """For ``--turns FILE``: a callable that marks this process compiled (``FILE.ready.PID``), then
+    waits for an exclusive lock on FILE and holds it until this process exits, so copies compiled
+    side by side (``physics_matrix.py``, which holds the lock until every copy has compiled) time
+    their chunks one at a time on a card and a host the others leave idle."""
+
+    def wait():
+        import fcntl
+
+        open(f"{lock_path}.ready.{os.getpid()}", "w").close()
+        handle = open(lock_path, "a")  # noqa: SIM115 (held open: the lock lasts until exit)
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        _held_locks.append(handle)
+
+    return wait
+
+
+_held_locks: list = []
+
+
 def cost(cfg: config_lib.Config) -> dict:
     """XLA's cost analysis of one env step of all seeds as a chunk runs it
     (``Trainer.chunk_step``, its carry donated as a run's chunk donates its state; undonated, every
@@ -341,6 +361,7 @@ def main(argv=None) -> int:
         metavar="DIR:N",
         help="one of N copies started at once: time only once all N have compiled (marks kept in DIR)",
     )
+    p.add_argument("--turns", metavar="FILE", help="time only while holding an exclusive lock on FILE")
     p.add_argument(
         "--methods",
         help="comma-separated methods: time them in one program against one program each, and the "
@@ -360,6 +381,8 @@ def main(argv=None) -> int:
         cfg = benchmark_config(args, n, [])
         try:
             ready = start_together(*together, f"{n}seeds") if together else None
+            if args.turns:
+                ready = take_turn(args.turns)
             result = measure(
                 cfg, args.repeats, args.python_loop, hlo_path=_hlo_path(args, f"{n}seeds"), ready=ready
             )

@@ -24,25 +24,25 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
         os.environ["MUJOCO_GL"] = "disable"
 
 from envs.antmaze import AntMaze
-from envs.base import Env, EnvState, Physics
+from envs.base import Env, EnvState, Physics, PhysicsOptions
 from envs.dclaw import DClawPose, DClawTurn
 from envs.maze2d import Maze2d
 
-_REGISTRY: dict[str, Callable[[], Env]] = {
-    "maze2d_umaze": lambda: Maze2d("umaze"),
-    "maze2d_1way": lambda: Maze2d("1way"),
-    "maze2d_2way": lambda: Maze2d("2way"),
-    "maze2d_4way": lambda: Maze2d("4way"),
-    "maze2d_4way_diamond": lambda: Maze2d("4way_diamond"),
-    "maze2d_4way_plus": lambda: Maze2d("4way_plus"),
-    "maze2d_4way_room": lambda: Maze2d("4way_room"),
-    "maze2d_4way_room_tail": lambda: Maze2d("4way_room_tail"),
-    "maze2d_1way_long": lambda: Maze2d("1way_long"),
-    "maze2d_2way_long": lambda: Maze2d("2way_long"),
-    "maze2d_4way_long": lambda: Maze2d("4way_long"),
+_REGISTRY: dict[str, Callable[[PhysicsOptions | None], Env]] = {
+    "maze2d_umaze": lambda o: Maze2d("umaze", options=o),
+    "maze2d_1way": lambda o: Maze2d("1way", options=o),
+    "maze2d_2way": lambda o: Maze2d("2way", options=o),
+    "maze2d_4way": lambda o: Maze2d("4way", options=o),
+    "maze2d_4way_diamond": lambda o: Maze2d("4way_diamond", options=o),
+    "maze2d_4way_plus": lambda o: Maze2d("4way_plus", options=o),
+    "maze2d_4way_room": lambda o: Maze2d("4way_room", options=o),
+    "maze2d_4way_room_tail": lambda o: Maze2d("4way_room_tail", options=o),
+    "maze2d_1way_long": lambda o: Maze2d("1way_long", options=o),
+    "maze2d_2way_long": lambda o: Maze2d("2way_long", options=o),
+    "maze2d_4way_long": lambda o: Maze2d("4way_long", options=o),
     # The ant's maze stays the one it always had: at the ant's speed it is within 1.2x of Table II's
     # scale (benchmarks/maze_scale.py --ant), where the point mass's old 4way was 1.6x.
-    "antmaze_4way": lambda: AntMaze("4way_long", name="antmaze_4way"),
+    "antmaze_4way": lambda o: AntMaze("4way_long", name="antmaze_4way", options=o),
     "dclaw_pose": DClawPose,
     "dclaw_turn": DClawTurn,
 }
@@ -53,11 +53,12 @@ def names() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def make(name: str) -> Env:
-    """Build the env called ``name``; unknown names raise ValueError listing the valid ones."""
+def make(name: str, options: PhysicsOptions | None = None) -> Env:
+    """Build the env called ``name``, its physics overridden by ``options``; unknown names raise
+    ValueError listing the valid ones."""
     if name not in _REGISTRY:
         raise ValueError(f"unknown env {name!r}; valid envs: {', '.join(names())}")
-    return _REGISTRY[name]()
+    return _REGISTRY[name](options)
 
 
-__all__ = ["Env", "EnvState", "Physics", "make", "names"]
+__all__ = ["Env", "EnvState", "Physics", "PhysicsOptions", "make", "names"]

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
-from envs.base import EnvState, mjx
+from envs.base import EnvState, PhysicsOptions, mjx
 from envs.maze import Maze
 from envs.maze_task import SUCCESS_RADIUS, MazeTask
 
@@ -31,11 +33,22 @@ _LEGS = (  # name, direction of the leg in the torso frame (x, y), ankle axis, a
 )
 
 
-def _leg_xml(index: int, name: str, direction: tuple[int, int], ankle_axis: str, ankle_range: str) -> str:
+# Collision bits: the floor has both, walls only WALL_BIT, so a geom of contype FLOOR_BIT touches the
+# floor alone and one of FLOOR_BIT | WALL_BIT touches floor and walls.
+FLOOR_BIT, WALL_BIT = 1, 2
+CONTACTS = {  # name: (torso's contype, feet's contype)
+    "feet_walls": (FLOOR_BIT | WALL_BIT, FLOOR_BIT | WALL_BIT),  # torso and feet vs floor and walls
+    "torso_walls": (FLOOR_BIT | WALL_BIT, FLOOR_BIT),  # feet vs the floor only
+}
+
+
+def _leg_xml(
+    index: int, name: str, direction: tuple[int, int], ankle_axis: str, ankle_range: str, feet: int
+) -> str:
     dx, dy = 0.2 * direction[0], 0.2 * direction[1]
     # Upper segments touch nothing (contype 0); the torso and the lower legs (feet) touch the floor
-    # and the walls. The upper segments lie within 0.6 m of the torso's centre, so nothing can pass
-    # a 4 m wall without a foot or the torso touching it.
+    # and (by ``contacts``) the walls. The upper segments lie within 0.6 m of the torso's centre, so
+    # nothing can pass a 4 m wall without a foot or the torso touching it.
     return f"""
       <body name="{name}_leg" pos="0 0 0">
         <geom name="{name}_aux" type="capsule" size="0.08" fromto="0 0 0 {dx} {dy} 0"/>
@@ -45,13 +58,13 @@ def _leg_xml(index: int, name: str, direction: tuple[int, int], ankle_axis: str,
           <body name="{name}_ankle_body" pos="{dx} {dy} 0">
             <joint name="ankle_{index}" type="hinge" axis="{ankle_axis}" range="{ankle_range}"/>
             <geom name="{name}_foot" type="capsule" size="0.08" fromto="0 0 0 {2 * dx} {2 * dy} 0"
-                  contype="1" conaffinity="0"/>
+                  contype="{feet}" conaffinity="0"/>
           </body>
         </body>
       </body>"""
 
 
-def ant_maze_xml(maze: Maze, visuals: bool = False) -> str:
+def ant_maze_xml(maze: Maze, visuals: bool = False, contacts: str = "feet_walls") -> str:
     """MJCF of D4RL's ant (gym's ant body: sphere torso of radius 0.25, four legs of capsules of
     radius 0.08, hips +-30 degrees, ankles 30 to 70 degrees, joint armature 1 and damping 1, density
     5) with torque motors of up to 30 N m (D4RL's ant declares ctrlrange +-30 with unit gear; here
@@ -63,11 +76,14 @@ def ant_maze_xml(maze: Maze, visuals: bool = False) -> str:
     0.01 s physics steps, and one line-search step (``SOLVER``); contacts only between the torso and
     feet and the floor and walls, and per geom-type group only the 4 nearest candidate pairs
     (``max_geom_pairs``); no contact margin (MJX ignores it on box pairs, so C MuJoCo would
-    differ). ``visuals`` adds the goal region as a translucent disc (rendering only).
+    differ). ``visuals`` adds the goal region as a translucent disc (rendering only). ``contacts``
+    names which bodies touch the walls (``CONTACTS``).
     """
+    torso, feet = CONTACTS[contacts]
     walls = "\n".join(
         f'    <geom name="wall{i}" type="box" pos="{cx:.4f} {cy:.4f} {WALL_HALF_HEIGHT}"'
-        f' size="{hx:.4f} {hy:.4f} {WALL_HALF_HEIGHT}" contype="0" conaffinity="1" rgba="0.7 0.5 0.3 1"/>'
+        f' size="{hx:.4f} {hy:.4f} {WALL_HALF_HEIGHT}" contype="0" conaffinity="{WALL_BIT}"'
+        ' rgba="0.7 0.5 0.3 1"/>'
         for i, ((cx, cy), (hx, hy)) in enumerate(maze.wall_boxes())
     )
     (cx, cy), (hx, hy) = maze.extent()
@@ -78,7 +94,7 @@ def ant_maze_xml(maze: Maze, visuals: bool = False) -> str:
             f'    <geom name="goal" type="cylinder" pos="{gx} {gy} 0.01" size="{SUCCESS_RADIUS} 0.005"'
             ' contype="0" conaffinity="0" rgba="0.2 0.8 0.2 0.6"/>'
         )
-    legs = "".join(_leg_xml(i + 1, *leg) for i, leg in enumerate(_LEGS))
+    legs = "".join(_leg_xml(i + 1, *leg, feet=feet) for i, leg in enumerate(_LEGS))
     motors = "\n".join(
         f'    <motor joint="{kind}_{i}" gear="{GEAR}" ctrllimited="true" ctrlrange="-1 1"/>'
         for i in range(1, 5)
@@ -100,13 +116,13 @@ def ant_maze_xml(maze: Maze, visuals: bool = False) -> str:
   </default>
   <worldbody>
     <light directional="true" pos="{cx} {cy} 20" dir="0 0 -1" diffuse="0.8 0.8 0.8"/>
-    <geom name="floor" type="plane" pos="{cx} {cy} 0" size="{hx} {hy} 0.1" conaffinity="1"
-          rgba="0.8 0.9 0.8 1"/>
+    <geom name="floor" type="plane" pos="{cx} {cy} 0" size="{hx} {hy} 0.1"
+          conaffinity="{FLOOR_BIT | WALL_BIT}" rgba="0.8 0.9 0.8 1"/>
 {walls}
 {goal}
     <body name="torso" pos="0 0 0.75">
       <freejoint name="root"/>
-      <geom name="torso" type="sphere" size="0.25" contype="1" conaffinity="0" rgba="0.3 0.9 0.5 1"/>
+      <geom name="torso" type="sphere" size="0.25" contype="{torso}" conaffinity="0" rgba="0.3 0.9 0.5 1"/>
 {legs}
     </body>
   </worldbody>
@@ -154,13 +170,20 @@ class AntMaze(MazeTask):
     action_size = 8
     max_episode_steps = 2000
     n_substeps = 5
+    contacts = tuple(CONTACTS)
+    max_contacts = 32
+    max_constraints = 160
 
     camera_distance = 2.2
     camera_elevation = -75.0  # slightly tilted, so the legs show
     probe_resolution = 0.4
 
-    def __init__(self, layout: str | tuple[str, ...], name: str | None = None):
-        super().__init__("antmaze", layout, scale=CELL_SIZE, model_xml=ant_maze_xml, name=name)
+    def __init__(
+        self, layout: str | tuple[str, ...], name: str | None = None, options: PhysicsOptions | None = None
+    ):
+        contacts = (options and options.contacts) or self.contacts[0]
+        model_xml = functools.partial(ant_maze_xml, contacts=contacts)
+        super().__init__("antmaze", layout, scale=CELL_SIZE, model_xml=model_xml, name=name, options=options)
 
     def _observe(self, data: mjx.Data) -> jax.Array:
         return jnp.concatenate([data.qpos[:15], data.qvel[:14]]).astype(jnp.float32)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import abc
 import contextlib
+import dataclasses
 import io
 from typing import Any
 
@@ -22,6 +23,34 @@ from flax import struct
 # backend is missing; that line would corrupt anything parsing our stdout.
 with contextlib.redirect_stdout(io.StringIO()):
     from mujoco import mjx
+
+
+IMPLS = ("jax", "warp")
+INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysicsOptions:
+    """How an env's physics is simulated; ``None`` keeps the env's own setting (its XML's
+    ``<option>`` and ``n_substeps``). The control period (``dt``) is the task's and never changes:
+    ``substeps`` only splits it into more or fewer physics steps."""
+
+    impl: str = "jax"
+    """MJX implementation: "jax" (any device) or "warp" (MuJoCo Warp, needs warp-lang and a CUDA
+    card or warp's CPU compiler)."""
+    substeps: int | None = None
+    """Physics steps per env step; the physics timestep is the control period over this."""
+    integrator: str | None = None
+    """"euler" or "implicitfast" (stable at larger timesteps under damping and stiff actuators)."""
+    iterations: int | None = None
+    """Newton iterations per physics step."""
+    ls_iterations: int | None = None
+    """Line-search steps per Newton iteration."""
+    contacts: str | None = None
+    """Which collision pairs exist, by the env's own names (its ``contacts``)."""
 
 
 @struct.dataclass
@@ -69,7 +98,8 @@ class Env(abc.ABC):
     """Base class: model loading, stepping and state setting for MJX envs; the whole contract the
     trainer relies on.
 
-    Subclasses set ``observation_size``, ``action_size``, ``max_episode_steps`` and ``n_substeps``,
+    Subclasses set ``observation_size``, ``action_size``, ``max_episode_steps`` and ``n_substeps``
+    (and, where they have contacts, ``max_contacts``, ``max_constraints`` and named ``contacts``),
     and implement ``_observe``, ``success``, ``goal_distance``, ``in_initial_region``,
     ``sample_valid_state``, ``sample_initial_state`` and ``probe_states``; they may override the
     hooks ``_ctrl`` (action to actuator controls), ``_post_physics`` (after each physics step) and
@@ -83,12 +113,76 @@ class Env(abc.ABC):
     action_size: int
     max_episode_steps: int
     n_substeps: int = 1
+    """Physics steps per env step by default (the XML's timestep times this is the control period)."""
+    contacts: tuple[str, ...] = ("default",)
+    """Names ``PhysicsOptions.contacts`` may take, the default first (the env builds its XML for
+    the chosen one)."""
+    max_contacts: int = 0
+    """Most contacts one state can have (sizes MuJoCo Warp's contact buffer)."""
+    max_constraints: int = 32
+    """Most constraint rows one state can have (MuJoCo Warp's ``njmax``)."""
+    warp_max_worlds: int = 8192
+    """Most states stepped in one batch under MuJoCo Warp: its contact buffer is shared by the
+    batch (``naconmax`` = ``max_contacts`` x this)."""
 
-    def __init__(self, xml: str):
-        self.xml = xml  # kept so tests can load the same model in C MuJoCo
-        self.mj_model = mujoco.MjModel.from_xml_string(xml)
-        self.mjx_model = mjx.put_model(self.mj_model)
-        self._data_template = mjx.make_data(self.mjx_model)
+    def __init__(self, xml: str, options: PhysicsOptions | None = None):
+        """``xml``: the model, its ``<option>`` the env's default physics; ``options`` override it
+        (the control period stays ``n_substeps`` x the XML's timestep)."""
+        options = options or PhysicsOptions()
+        if options.impl not in IMPLS:
+            raise ValueError(f"physics impl {options.impl!r}; valid: {', '.join(IMPLS)}")
+        if options.integrator is not None and options.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator {options.integrator!r}; valid: {', '.join(INTEGRATORS)}")
+        if options.contacts is not None and options.contacts not in self.contacts:
+            raise ValueError(f"{self.name}: contacts {options.contacts!r}; valid: {', '.join(self.contacts)}")
+        for field in ("substeps", "iterations", "ls_iterations"):
+            if (value := getattr(options, field)) is not None and value < 1:
+                raise ValueError(f"physics {field} must be at least 1, got {value}")
+        spec = mujoco.MjSpec.from_string(xml)
+        control_dt = spec.option.timestep * self.n_substeps
+        if options.substeps is not None:
+            self.n_substeps = options.substeps
+            spec.option.timestep = control_dt / options.substeps
+        if options.integrator is not None:
+            spec.option.integrator = INTEGRATORS[options.integrator]
+        if options.iterations is not None:
+            spec.option.iterations = options.iterations
+        if options.ls_iterations is not None:
+            spec.option.ls_iterations = options.ls_iterations
+        changed = any(
+            getattr(options, f) is not None for f in ("substeps", "integrator", "iterations", "ls_iterations")
+        )
+        self.xml = spec.to_xml() if changed else xml  # kept so tests can load the same model in C MuJoCo
+        self.mj_model = mujoco.MjModel.from_xml_string(self.xml)
+        opt = self.mj_model.opt
+        integrator = {v: k for k, v in INTEGRATORS.items()}.get(
+            mujoco.mjtIntegrator(opt.integrator), str(opt.integrator)
+        )
+        self.options = PhysicsOptions(
+            impl=options.impl,
+            substeps=self.n_substeps,
+            integrator=integrator,
+            iterations=int(opt.iterations),
+            ls_iterations=int(opt.ls_iterations),
+            contacts=options.contacts or self.contacts[0],
+        )
+        if options.impl == "warp":
+            with contextlib.redirect_stdout(io.StringIO()):
+                model = mjx.put_model(self.mj_model, impl="warp")
+                # MuJoCo Warp prints from inside its kernels each step that hits its iteration limit
+                # (by design here: the limit is the setting); the JAX path is silent alike.
+                self.mjx_model = model.replace(
+                    opt=model.opt.replace(_impl=model.opt._impl.replace(warn_overflow=0))
+                )
+                self._data_template = mjx.make_data(
+                    self.mj_model,
+                    impl="warp",
+                    naconmax=max(1, self.max_contacts) * self.warp_max_worlds,
+                    njmax=self.max_constraints,
+                )
+        else:
+            self.mjx_model = mjx.put_model(self.mj_model)
+            self._data_template = mjx.make_data(self.mjx_model)
 
     @property
     def dt(self) -> float:
@@ -115,13 +209,25 @@ class Env(abc.ABC):
         action = jnp.clip(action, -1.0, 1.0)
         physics = state.data.replace(ctrl=self._ctrl(state.data, action))
 
-        def advance(p: Physics) -> mjx.Data:
-            return self._post_physics(mjx.step(self.mjx_model, self.mjx_data(p)))
+        def advance(data: mjx.Data) -> mjx.Data:
+            return self._post_physics(mjx.step(self.mjx_model, data))
 
-        physics, _ = jax.lax.scan(
-            lambda p, _: (Physics.of(advance(p)), None), physics, None, self.n_substeps - 1
-        )
-        data = advance(physics)  # the last one outside the loop: the observation may read any of it
+        if self.options.impl == "warp":
+            # MuJoCo Warp updates its Data in place: carried whole through the loop, its buffers are
+            # aliased from substep to substep, where rebuilding it from the template would copy
+            # every field into each call.
+            data, _ = jax.lax.scan(
+                lambda d, _: (advance(d), None), self.mjx_data(physics), None, self.n_substeps
+            )
+        else:
+            # MJX's JAX step recomputes everything but the integration state, so only that is carried
+            # and XLA drops the rest.
+            physics, _ = jax.lax.scan(
+                lambda p, _: (Physics.of(advance(self.mjx_data(p))), None), physics, None, self.n_substeps - 1
+            )
+            data = advance(
+                self.mjx_data(physics)
+            )  # the last outside the loop: the observation may read any of it
         return EnvState(data=Physics.of(data), obs=self._observe_after(data, action))
 
     def is_finite(self, state: EnvState) -> jax.Array:
@@ -199,4 +305,5 @@ class Env(abc.ABC):
             "action_size": self.action_size,
             "max_episode_steps": self.max_episode_steps,
             "dt": self.dt,
+            "physics": dataclasses.asdict(self.options),
         }

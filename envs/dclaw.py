@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from envs.base import Env, EnvState, Physics, mjx
+from envs.base import Env, EnvState, Physics, PhysicsOptions, mjx
 
 LINK = 0.068  # metres between joints, and the distal link to the fingertip's centre
 TIP_RADIUS = 0.011
@@ -194,8 +194,8 @@ class DClawPose(_Claw):
     max_episode_steps = 80
     n_substeps = 20
 
-    def __init__(self):
-        super().__init__(claw_xml(valve=False))
+    def __init__(self, options: PhysicsOptions | None = None):
+        super().__init__(claw_xml(valve=False), options)
         self.target = jnp.asarray(SPLAY_POSE)
 
     def _observe_after(self, data: mjx.Data, last_action: jax.Array) -> jax.Array:
@@ -263,9 +263,11 @@ class DClawTurn(_Claw):
     observation_size = 21
     max_episode_steps = 40
     n_substeps = 40
+    max_contacts = 24
+    max_constraints = 128
 
-    def __init__(self):
-        super().__init__(claw_xml(valve=True))
+    def __init__(self, options: PhysicsOptions | None = None):
+        super().__init__(claw_xml(valve=True), options)
 
     def valve_angle(self, state: EnvState) -> jax.Array:
         return jnp.arctan2(state.obs[..., 10], state.obs[..., 9])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from envs.base import EnvState, mjx
+from envs.base import EnvState, PhysicsOptions, mjx
 from envs.maze import Maze
 from envs.maze_task import SUCCESS_RADIUS, MazeTask
 
@@ -99,9 +99,12 @@ class Maze2d(MazeTask):
     action_size = 2
     max_episode_steps = 500
     n_substeps = 1
+    max_contacts = 8
 
-    def __init__(self, layout: str | tuple[str, ...], name: str | None = None):
-        super().__init__("maze2d", layout, scale=1.0, model_xml=point_mass_xml, name=name)
+    def __init__(
+        self, layout: str | tuple[str, ...], name: str | None = None, options: PhysicsOptions | None = None
+    ):
+        super().__init__("maze2d", layout, scale=1.0, model_xml=point_mass_xml, name=name, options=options)
 
     def _post_physics(self, data: mjx.Data) -> mjx.Data:
         return data.replace(qvel=jnp.clip(data.qvel, -MAX_SPEED, MAX_SPEED))

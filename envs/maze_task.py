@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from envs.base import Env, EnvState
+from envs.base import Env, EnvState, PhysicsOptions
 from envs.maze import LAYOUTS, Maze
 
 SUCCESS_RADIUS = 0.5  # metres from a cell's centre: the goal region, and LNT's initial region
@@ -34,6 +34,7 @@ class MazeTask(Env):
         scale: float,
         model_xml: Callable[..., str],
         name: str | None = None,
+        options: PhysicsOptions | None = None,
     ):
         """``layout``: a name in ``LAYOUTS``, or the rows of a layout of one's own. ``name``: the
         env's name, by default ``{prefix}_{layout}`` (``{prefix}_custom`` for one's own rows)."""
@@ -46,7 +47,7 @@ class MazeTask(Env):
         self.name = name or default_name
         self.maze = Maze(rows, scale=scale)
         self._model_xml = model_xml
-        super().__init__(model_xml(self.maze))
+        super().__init__(model_xml(self.maze), options)
         self.goal_xy = jnp.asarray(self.maze.goal_xy)
         self.initial_xy = jnp.asarray(self.maze.cell_xy(*self.maze.farthest_cell))
         # [n_rows, n_cols] path cells to the goal; a wall cell (reached only by noise at its edge)
