@@ -186,9 +186,10 @@ class PhysicsConfig:
     """How the env's physics is simulated (``envs.PhysicsOptions``); unset keeps the env's own
     setting (docs/environments.md has each env's, and why). The control period is the task's."""
 
-    impl: str = "jax"
-    """MJX implementation: jax (MJX's own, any device) or warp (MuJoCo Warp: a CUDA card, and
-    warp-lang installed: ``pip install 'mujoco-mjx[warp]'``)."""
+    impl: str = "auto"
+    """MJX implementation: jax (MJX's own, any device), warp (MuJoCo Warp: a CUDA card and
+    warp-lang, ``pip install 'arl-jax[gpu]'``), or auto: on a GPU the one measured faster for the
+    env (warp for dclaw_turn, where warp-lang is installed), jax elsewhere."""
     substeps: int | None = None
     """Physics steps per env step (the physics timestep is the control period over this)."""
     integrator: str | None = None

@@ -8,6 +8,7 @@ One JSON line per measurement, then a table. Physics steps per second = env step
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -52,8 +53,11 @@ def main(argv=None) -> int:
     p.add_argument("--batch", default="1,10,100", help="comma-separated batch sizes")
     p.add_argument("--steps", type=int, default=200, help="env steps per timed call")
     p.add_argument("--repeats", type=int, default=5)
+    p.add_argument(
+        "--physics", default="default", help="physics options, e.g. substeps=2,integrator=implicitfast"
+    )
     args = p.parse_args(argv)
-    env = envs.make(args.env)
+    env = envs.make(args.env, envs.PhysicsOptions.parse(args.physics))
     device = jax.devices()[0]
     rows = []
     for batch in [int(b) for b in args.batch.split(",")]:
@@ -61,6 +65,7 @@ def main(argv=None) -> int:
             "benchmark": "env_step",
             "env": args.env,
             "batch": batch,
+            "physics": dataclasses.asdict(env.options),
             "device": device.device_kind,
             "platform": device.platform,
             "command": " ".join(["python", *sys.argv]),

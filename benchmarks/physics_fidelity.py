@@ -23,20 +23,6 @@ from envs.base import PhysicsOptions  # noqa: E402
 from envs.fidelity import candidate_steps, errors, record_states, reference_model, within_tolerance  # noqa: E402
 
 
-def parse_options(text: str) -> PhysicsOptions:
-    """``default`` or ``key=value,key=value`` over PhysicsOptions' fields."""
-    if text == "default":
-        return PhysicsOptions()
-    fields = {f.name: f for f in dataclasses.fields(PhysicsOptions)}
-    values = {}
-    for item in text.split(","):
-        key, _, value = item.partition("=")
-        if key not in fields:
-            raise SystemExit(f"unknown physics option {key!r}; valid: {', '.join(fields)}")
-        values[key] = int(value) if key in ("substeps", "iterations", "ls_iterations") else value
-    return PhysicsOptions(**values)
-
-
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -54,7 +40,7 @@ def main(argv=None) -> None:
     start_qpos = np.array([s[0] for s in starts])
     rows = []
     for text in args.candidate or ["default"]:
-        env = envs.make(args.env, parse_options(text))
+        env = envs.make(args.env, PhysicsOptions.parse(text))
         got = candidate_steps(env, starts)
         row = {
             "env": args.env,

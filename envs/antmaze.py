@@ -166,6 +166,7 @@ class AntMaze(MazeTask):
       ``EnvState.obs``. The env never resets itself.
     """
 
+    name = "antmaze"
     observation_size = 29
     action_size = 8
     max_episode_steps = 2000
@@ -181,8 +182,7 @@ class AntMaze(MazeTask):
     def __init__(
         self, layout: str | tuple[str, ...], name: str | None = None, options: PhysicsOptions | None = None
     ):
-        contacts = (options and options.contacts) or self.contacts[0]
-        model_xml = functools.partial(ant_maze_xml, contacts=contacts)
+        model_xml = functools.partial(ant_maze_xml, contacts=self._chosen_contacts(options))
         super().__init__("antmaze", layout, scale=CELL_SIZE, model_xml=model_xml, name=name, options=options)
 
     def _observe(self, data: mjx.Data) -> jax.Array:

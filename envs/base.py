@@ -11,7 +11,9 @@ from __future__ import annotations
 import abc
 import contextlib
 import dataclasses
+import importlib.util
 import io
+import sys
 from typing import Any
 
 import jax
@@ -25,7 +27,7 @@ with contextlib.redirect_stdout(io.StringIO()):
     from mujoco import mjx
 
 
-IMPLS = ("jax", "warp")
+IMPLS = ("auto", "jax", "warp")
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
@@ -38,9 +40,10 @@ class PhysicsOptions:
     ``<option>`` and ``n_substeps``). The control period (``dt``) is the task's and never changes:
     ``substeps`` only splits it into more or fewer physics steps."""
 
-    impl: str = "jax"
-    """MJX implementation: "jax" (any device) or "warp" (MuJoCo Warp, needs warp-lang and a CUDA
-    card or warp's CPU compiler)."""
+    impl: str = "auto"
+    """MJX implementation: "jax" (any device), "warp" (MuJoCo Warp: warp-lang, and a CUDA card or
+    warp's CPU compiler), or "auto": on a GPU the env's ``gpu_physics`` (warp only where warp-lang
+    is installed), "jax" with the env's own settings everywhere else."""
     substeps: int | None = None
     """Physics steps per env step; the physics timestep is the control period over this."""
     integrator: str | None = None
@@ -51,6 +54,31 @@ class PhysicsOptions:
     """Line-search steps per Newton iteration."""
     contacts: str | None = None
     """Which collision pairs exist, by the env's own names (its ``contacts``)."""
+
+    @classmethod
+    def parse(cls, text: str) -> PhysicsOptions:
+        """``"default"`` or ``"key=value,key=value"`` over the fields (``substeps=2,integrator=euler``);
+        ValueError in one line for an unknown key or a value of the wrong kind."""
+        if text in ("", "default"):
+            return cls()
+        names = {f.name for f in dataclasses.fields(cls)}
+        values: dict[str, Any] = {}
+        for item in text.split(","):
+            key, _, value = item.partition("=")
+            if key not in names:
+                raise ValueError(f"unknown physics option {key!r}; valid: {', '.join(sorted(names))}")
+            try:
+                values[key] = int(value) if key in ("substeps", "iterations", "ls_iterations") else value
+            except ValueError:
+                raise ValueError(f"physics option {key} needs a whole number, got {value!r}") from None
+        return cls(**values)
+
+
+def _quiet_warp() -> None:
+    """Warp reports every kernel module it loads on stdout; a run's output is its progress line."""
+    import warp
+
+    warp.config.quiet = True
 
 
 @struct.dataclass
@@ -121,6 +149,9 @@ class Env(abc.ABC):
     """Most contacts one state can have (sizes MuJoCo Warp's contact buffer)."""
     max_constraints: int = 32
     """Most constraint rows one state can have (MuJoCo Warp's ``njmax``)."""
+    gpu_physics: PhysicsOptions | None = None
+    """What ``impl="auto"`` changes on a GPU: the fastest physics measured there within the env's
+    tolerance (``envs/fidelity.py``); fields the caller set win. None: the same physics as a CPU."""
     warp_max_worlds: int = 8192
     """Most states stepped in one batch under MuJoCo Warp: its contact buffer is shared by the
     batch (``naconmax`` = ``max_contacts`` x this)."""
@@ -131,6 +162,8 @@ class Env(abc.ABC):
         options = options or PhysicsOptions()
         if options.impl not in IMPLS:
             raise ValueError(f"physics impl {options.impl!r}; valid: {', '.join(IMPLS)}")
+        options = self._for_device(options)
+        impl = options.impl
         if options.integrator is not None and options.integrator not in INTEGRATORS:
             raise ValueError(f"integrator {options.integrator!r}; valid: {', '.join(INTEGRATORS)}")
         if options.contacts is not None and options.contacts not in self.contacts:
@@ -159,14 +192,15 @@ class Env(abc.ABC):
             mujoco.mjtIntegrator(opt.integrator), str(opt.integrator)
         )
         self.options = PhysicsOptions(
-            impl=options.impl,
+            impl=impl,
             substeps=self.n_substeps,
             integrator=integrator,
             iterations=int(opt.iterations),
             ls_iterations=int(opt.ls_iterations),
             contacts=options.contacts or self.contacts[0],
         )
-        if options.impl == "warp":
+        if impl == "warp":
+            _quiet_warp()
             with contextlib.redirect_stdout(io.StringIO()):
                 model = mjx.put_model(self.mj_model, impl="warp")
                 # MuJoCo Warp prints from inside its kernels each step that hits its iteration limit
@@ -183,6 +217,35 @@ class Env(abc.ABC):
         else:
             self.mjx_model = mjx.put_model(self.mj_model)
             self._data_template = mjx.make_data(self.mjx_model)
+
+    def _chosen_contacts(self, options: PhysicsOptions | None) -> str:
+        """The collision-pair set ``options`` names (the default: the first of ``contacts``), for a
+        subclass building its XML; ValueError naming the valid ones."""
+        name = (options and options.contacts) or self.contacts[0]
+        if name not in self.contacts:
+            raise ValueError(f"{self.name}: contacts {name!r}; valid: {', '.join(self.contacts)}")
+        return name
+
+    def _for_device(self, options: PhysicsOptions) -> PhysicsOptions:
+        """``options`` with impl "auto" made concrete: on a GPU the env's ``gpu_physics`` fills the
+        fields left unset (MuJoCo Warp only where warp-lang is installed), elsewhere "jax"."""
+        if options.impl != "auto":
+            return options
+        gpu = self.gpu_physics
+        if gpu is None or jax.default_backend() != "gpu":
+            return dataclasses.replace(options, impl="jax")
+        fill = {
+            f.name: getattr(gpu, f.name) for f in dataclasses.fields(gpu) if getattr(options, f.name) is None
+        }
+        impl = gpu.impl if gpu.impl != "auto" else "jax"
+        if impl == "warp" and importlib.util.find_spec("warp") is None:
+            print(
+                f"{self.name}: MuJoCo Warp steps it faster on a GPU, but warp-lang is not installed"
+                " (pip install 'arl-jax[gpu]'); using MJX's JAX implementation",
+                file=sys.stderr,
+            )
+            impl = "jax"
+        return dataclasses.replace(options, **fill, impl=impl)
 
     @property
     def dt(self) -> float:

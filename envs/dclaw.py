@@ -43,9 +43,22 @@ SOLVER = {
     "pose": ('iterations="1" ls_iterations="1"', ' warmstart="disable"'),
     "turn": ('iterations="2" ls_iterations="2"', ""),
 }
+# Physics step and integrator per task: the cheapest inside each task's tolerance against C MuJoCo's
+# converged solve at 0.625 ms (envs/fidelity.py; docs/environments.md has the measured errors). ROBEL
+# steps 2.5 ms with Euler. pose: 2.5 ms with Euler (10 ms leaves the tolerance under Euler; 10 ms
+# with implicitfast stays inside and is the GPU's choice, ``gpu_physics``: on this project's CPU
+# implicitfast's LAPACK calls hung at large batches). turn: 5 ms with Euler (10 ms leaves the
+# tolerance under either integrator).
+TIMESTEP = {"pose": ("0.0025", "Euler"), "turn": ("0.005", "Euler")}
+# robel-scenes' link masses (the boxes of chain3xh.xml moved by each joint: base, middle, distal); the
+# valve's 0.48 kg is its geoms'. Fingertip and valve friction stays 1, not robel-scenes' 0.2: at 0.2
+# one env step moves the valve 2.4e-3 rad (mean) from the converged solve at our 5 ms physics step and
+# 1.4e-3 at ROBEL's own 2.5 ms, outside the turn's tolerance (docs/environments.md).
+MASSES = (0.105, 0.105, 0.032)
+FRICTION = {"default": "1 0.005 0.0001", "robel_friction": "0.2 0.005 0.0001"}  # dclaw_turn's contacts
 
 
-def _finger_xml(i: int) -> str:
+def _finger_xml(i: int, friction: str) -> str:
     angle = 2 * math.pi * i / 3
     c, s = math.cos(angle), math.sin(angle)
     mx, my = MOUNT_RADIUS * c, MOUNT_RADIUS * s
@@ -54,32 +67,36 @@ def _finger_xml(i: int) -> str:
     return f"""
     <body name="finger{i}" pos="{mx:.6f} {my:.6f} {PLATE_HEIGHT}">
       <joint name="base{i}" axis="{radial}" range="{LOW[0]} {HIGH[0]}"/>
-      <geom name="link{i}_0" type="capsule" size="{LINK_RADIUS}" fromto="0 0 0 0 0 {-LINK}"/>
+      <geom name="link{i}_0" type="capsule" size="{LINK_RADIUS}" fromto="0 0 0 0 0 {-LINK}"
+            mass="{MASSES[0]}"/>
       <body pos="0 0 {-LINK}">
         <joint name="middle{i}" axis="{tangential}" range="{LOW[1]:.6f} {HIGH[1]:.6f}"/>
-        <geom name="link{i}_1" type="capsule" size="{LINK_RADIUS}" fromto="0 0 0 0 0 {-LINK}"/>
+        <geom name="link{i}_1" type="capsule" size="{LINK_RADIUS}" fromto="0 0 0 0 0 {-LINK}"
+              mass="{MASSES[1]}"/>
         <body pos="0 0 {-LINK}">
           <joint name="distal{i}" axis="{tangential}" range="{LOW[2]:.6f} {HIGH[2]:.6f}"/>
           <geom name="tip{i}" type="capsule" size="{TIP_RADIUS}" fromto="0 0 0 0 0 {-LINK}"
-                contype="1" conaffinity="0" rgba="0.9 0.3 0.2 1"/>
+                mass="{MASSES[2]}" contype="1" conaffinity="0" friction="{friction}" rgba="0.9 0.3 0.2 1"/>
         </body>
       </body>
     </body>"""
 
 
-def claw_xml(valve: bool) -> str:
+def claw_xml(valve: bool, contacts: str = "default") -> str:
     """MJCF of the claw (and the valve for the turn task).
 
     Fingers: a base (abduction) hinge about the radial axis, then middle and distal flexion hinges
     about the tangential axis (positive bends the finger towards the centre); links of 0.068 m,
-    each 0.1 kg; joint damping 0.1, armature 0.001; position actuators with kp 2 on every joint.
-    Valve: one vertical hinge with damping 0.1, three horizontal prong capsules (radius 0.021 m,
-    half-length 0.035 m) 120 degrees apart centred 0.038 m from the axis, and a hub: 0.48 kg.
-    Contacts only between the fingertip links and the valve (no self-collision, no floor).
-    Physics step 0.0025 s, Euler damping off (damping 0.1 on a 0.1 kg link at 2.5 ms is far from
-    needing implicit integration), Newton settings per task (``SOLVER``).
+    0.105, 0.105 and 0.032 kg (``MASSES``); joint damping 0.1, armature 0.001; position actuators
+    with kp 2 on every joint. Valve: one vertical hinge with damping 0.1, three horizontal prong
+    capsules (radius 0.021 m, half-length 0.035 m) 120 degrees apart centred 0.038 m from the axis,
+    and a hub: 0.48 kg. Contacts only between the fingertip links and the valve (no self-collision,
+    no floor), friction 1, or robel-scenes' 0.2 with ``contacts="robel_friction"`` (``FRICTION``).
+    Physics step and integrator per task (``TIMESTEP``), Euler damping off, Newton settings per
+    task (``SOLVER``).
     """
-    fingers = "".join(_finger_xml(i) for i in range(3))
+    fingers = "".join(_finger_xml(i, FRICTION[contacts]) for i in range(3))
+    friction = FRICTION[contacts]
     actuators = "\n".join(
         f'    <position joint="{name}{i}" kp="2" ctrllimited="true" ctrlrange="{LOW[j]:.6f} {HIGH[j]:.6f}"/>'
         for i in range(3)
@@ -91,20 +108,24 @@ def claw_xml(valve: bool) -> str:
             f'        <geom name="prong{k}" type="capsule" size="{PRONG_RADIUS} {PRONG_HALF_LENGTH}"'
             f' pos="{PRONG_OFFSET * math.cos(a):.6f} {PRONG_OFFSET * math.sin(a):.6f} 0"'
             f' zaxis="{math.cos(a):.6f} {math.sin(a):.6f} 0" mass="0.14" conaffinity="1"'
+            f' friction="{friction}"'
             f' rgba="{"0.2 0.5 0.9 1" if k == 0 else "0.6 0.6 0.6 1"}"/>'
             for k, a in enumerate(2 * math.pi * k / 3 for k in range(3))
         )
         valve_xml = f"""
     <body name="valve" pos="0 0 {PRONG_HEIGHT:.6f}">
       <joint name="valve" axis="0 0 1" limited="false" damping="0.1" armature="0.001"/>
-      <geom name="hub" type="capsule" size="0.015 0.01" mass="0.06" conaffinity="1" rgba="0.6 0.6 0.6 1"/>
+      <geom name="hub" type="capsule" size="0.015 0.01" mass="0.06" conaffinity="1" friction="{friction}"
+            rgba="0.6 0.6 0.6 1"/>
 {prongs}
     </body>"""
-    solver, warmstart = SOLVER["turn" if valve else "pose"]
+    task = "turn" if valve else "pose"
+    solver, warmstart = SOLVER[task]
+    timestep, integrator = TIMESTEP[task]
     return f"""
 <mujoco model="dclaw">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.0025" {solver}>
+  <option timestep="{timestep}" integrator="{integrator}" {solver}>
     <flag eulerdamp="disable"{warmstart}/>
   </option>
   <default>
@@ -180,7 +201,8 @@ class DClawPose(_Claw):
       absolute joint error below 10 degrees. Nothing terminates: in training a trial runs its
       T_forward steps and succeeds if the claw is at the pose at its last step; in evaluation an
       episode ends at the first success.
-    Time step: 0.05 s (20 physics steps of 2.5 ms). Episode horizon: 80 steps.
+    Time step: 0.05 s (20 physics steps of 2.5 ms; on a GPU 5 of 10 ms, implicitfast). Episode
+      horizon: 80 steps.
     ``sample_valid_state``: joint positions uniform in range, the middle joints bending outward
       only ([-pi/3, 0]), at rest; last action zero. ``sample_initial_state``: ROBEL's reset pose
       (0, -pi/3, pi/3) per finger, at rest (no noise). ``in_initial_region``: mean absolute error
@@ -193,6 +215,7 @@ class DClawPose(_Claw):
     observation_size = 27
     max_episode_steps = 80
     n_substeps = 20
+    gpu_physics = PhysicsOptions(substeps=5, integrator="implicitfast")  # 1.8x faster (RESULTS.md)
 
     def __init__(self, options: PhysicsOptions | None = None):
         super().__init__(claw_xml(valve=False), options)
@@ -250,7 +273,8 @@ class DClawTurn(_Claw):
       |wrapped error| below 0.1 rad. Nothing terminates: in training a trial runs its T_forward
       steps and succeeds if the valve is at the target at its last step; in evaluation an episode
       ends at the first success.
-    Time step: 0.1 s (40 physics steps of 2.5 ms). Episode horizon: 40 steps.
+    Time step: 0.1 s (20 physics steps of 5 ms; on a GPU through MuJoCo Warp). Episode horizon:
+      40 steps.
     ``sample_valid_state``: valve angle uniform in [-pi, pi), the claw at its reset pose, at rest.
       ``sample_initial_state``: valve at 0, claw at the reset pose. ``in_initial_region``: the
       valve within 0.1 rad of 0. ``goal_distance``: the valve's angle from its goal, rad.
@@ -262,12 +286,14 @@ class DClawTurn(_Claw):
     name = "dclaw_turn"
     observation_size = 21
     max_episode_steps = 40
-    n_substeps = 40
+    n_substeps = 20
     max_contacts = 24
     max_constraints = 128
+    contacts = tuple(FRICTION)
+    gpu_physics = PhysicsOptions(impl="warp")  # MuJoCo Warp: 1.3x faster (benchmarks/RESULTS.md)
 
     def __init__(self, options: PhysicsOptions | None = None):
-        super().__init__(claw_xml(valve=True), options)
+        super().__init__(claw_xml(valve=True, contacts=self._chosen_contacts(options)), options)
 
     def valve_angle(self, state: EnvState) -> jax.Array:
         return jnp.arctan2(state.obs[..., 10], state.obs[..., 9])

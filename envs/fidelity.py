@@ -6,8 +6,8 @@ step the reference for one control period and a candidate env (any ``PhysicsOpti
 env step; the error is |qpos difference| after it, in the env's own units (``PARTS``), and each
 env's ``TOLERANCE`` says how large it may be. The reference is C MuJoCo at ``REFERENCE_TIMESTEP``
 (a quarter of the env's original physics step), with the implicitfast integrator and a converged
-Newton solve (100 iterations, 50 line-search steps, tolerance 1e-10). Used by ``benchmarks/physics_fidelity.py``
-and the env tests.
+Newton solve (100 iterations, 50 line-search steps, tolerance 1e-10). Used by
+``benchmarks/physics_fidelity.py`` and the env tests.
 """
 
 from __future__ import annotations
@@ -71,9 +71,11 @@ def record_states(env: Env, model: mujoco.MjModel, n: int, hold: int, seed: int)
     return starts, np.array(after)
 
 
-def candidate_steps(env: Env, starts) -> np.ndarray:
-    """qpos ``[N, nq]`` after one env step of ``env``'s physics from each start, its controls as given."""
-    qpos, qvel, ctrl = (jnp.asarray(np.array(x), jnp.float32) for x in zip(*starts, strict=True))
+def candidate_steps(env: Env, starts, chunk: int = 128) -> np.ndarray:
+    """qpos ``[N, nq]`` after one env step of ``env``'s physics from each start, its controls as
+    given; ``chunk`` states at a time (one compile; on this project's 2-core CPU an implicitfast
+    step hung at batches of 255 and more, in OpenBLAS's threads)."""
+    qpos, qvel, ctrl = (np.array(x, np.float32) for x in zip(*starts, strict=True))
 
     def one(q, v, c):
         physics = Physics.of(env._data_template.replace(qpos=q, qvel=v, ctrl=c))
@@ -83,7 +85,12 @@ def candidate_steps(env: Env, starts) -> np.ndarray:
 
         return jax.lax.scan(advance, physics, None, env.n_substeps)[0].qpos
 
-    return np.asarray(jax.jit(jax.vmap(one))(qpos, qvel, ctrl))
+    step = jax.jit(jax.vmap(one))
+    n, out = len(qpos), []
+    for begin in range(0, n, chunk):
+        part = [np.resize(x[begin : begin + chunk], (chunk, *x.shape[1:])) for x in (qpos, qvel, ctrl)]
+        out.append(np.asarray(step(*map(jnp.asarray, part)))[: min(chunk, n - begin)])
+    return np.concatenate(out)
 
 
 def errors(env: Env, got: np.ndarray, want: np.ndarray, start_qpos: np.ndarray) -> dict:

@@ -55,3 +55,51 @@ def test_warp_path_within_tolerance_and_near_the_jax_path(name):
     )
     for part, (stat, bound) in fidelity.tolerance_of(env).items():
         assert apart[part][stat] <= bound, (part, apart[part])
+
+
+def test_auto_takes_the_gpu_physics_on_a_gpu_only(monkeypatch, capsys):
+    """impl=auto: the env's own physics on a CPU; on a GPU its ``gpu_physics`` fills what the caller
+    left unset, and MuJoCo Warp falls back to MJX's JAX path, saying so, where warp-lang is missing."""
+    cpu = envs.make("dclaw_pose")
+    assert (cpu.options.impl, cpu.options.substeps, cpu.options.integrator) == ("jax", 20, "euler")
+    monkeypatch.setattr(envs.base.jax, "default_backend", lambda: "gpu")
+    gpu = envs.make("dclaw_pose")
+    assert (gpu.options.impl, gpu.options.substeps, gpu.options.integrator) == ("jax", 5, "implicitfast")
+    assert gpu.dt == cpu.dt
+    assert envs.make("dclaw_pose", PhysicsOptions(substeps=10)).options.substeps == 10  # the caller's wins
+    monkeypatch.setattr(envs.base.importlib.util, "find_spec", lambda name: None)
+    turn = envs.make("dclaw_turn")
+    assert turn.options.impl == "jax"
+    assert "warp-lang is not installed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (PhysicsOptions(impl="cuda"), "physics impl 'cuda'; valid: auto, jax, warp"),
+        (PhysicsOptions(integrator="rk4"), "integrator 'rk4'; valid: euler, implicitfast"),
+        (PhysicsOptions(contacts="all"), "contacts 'all'; valid: default, robel_friction"),
+        (PhysicsOptions(substeps=0), "physics substeps must be at least 1, got 0"),
+    ],
+)
+def test_bad_physics_options_are_one_line_errors(options, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        envs.make("dclaw_turn", options)
+
+
+def test_physics_options_parse():
+    assert PhysicsOptions.parse("default") == PhysicsOptions()
+    assert PhysicsOptions.parse("substeps=2,integrator=implicitfast") == PhysicsOptions(
+        substeps=2, integrator="implicitfast"
+    )
+    with pytest.raises(ValueError, match="unknown physics option 'steps'"):
+        PhysicsOptions.parse("steps=2")
+    with pytest.raises(ValueError, match="needs a whole number"):
+        PhysicsOptions.parse("substeps=two")
+
+
+def test_options_keep_the_control_period_and_reach_the_model():
+    env = envs.make("dclaw_turn", PhysicsOptions(substeps=10, integrator="implicitfast", ls_iterations=1))
+    assert env.dt == pytest.approx(0.1) and env.mj_model.opt.timestep == pytest.approx(0.01)
+    assert env.mj_model.opt.ls_iterations == 1 and env.options.iterations == 2
+    assert env.describe()["physics"]["integrator"] == "implicitfast"

@@ -37,6 +37,15 @@ RENAMED_ENVS = {
 }
 
 
+# On 2026-12-24 the claw's (and the ant's) default physics got larger steps, and the config a
+# ``physics`` section (impl auto); a run saved before trained on these, pinned so that it resumes
+# and evaluates on the physics it learned on.
+PHYSICS_BEFORE_2026_12_24 = {
+    name: dict(impl="jax", substeps=substeps, integrator="euler", iterations=iters, ls_iterations=iters)
+    for name, substeps, iters in (("antmaze_4way", 5, 1), ("dclaw_pose", 20, 1), ("dclaw_turn", 40, 2))
+}
+
+
 # What a saved train state's shapes depend on: a resume may not change these.
 SHAPE_KEYS = (
     "env",
@@ -71,6 +80,8 @@ def read_meta(run_dir: Path) -> dict:
         meta["config"] = {**meta["config"], "env": RENAMED_ENVS[env]}
     elif isinstance(recorded, list) and env.startswith("maze2d_"):
         meta["config"] = {**meta["config"], "env": maze_env_of(env, recorded)}
+    if "physics" not in meta["config"]:
+        meta["config"] = {**meta["config"], "physics": PHYSICS_BEFORE_2026_12_24.get(env, {"impl": "jax"})}
     return meta
 
 
