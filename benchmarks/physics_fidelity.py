@@ -34,13 +34,21 @@ def main(argv=None) -> None:
     parser.add_argument("--candidate", action="append", default=[], help="'default' or key=value,...")
     args = parser.parse_args(argv)
     base = envs.make(args.env)
-    model = reference_model(base)
+    references = {}  # per collision-pair set: a reference of the same model, and its states
+
+    def reference(contacts: str):
+        if contacts not in references:
+            env = envs.make(args.env, PhysicsOptions(contacts=contacts))
+            model = reference_model(env)
+            starts, want = record_states(env, model, args.states, args.hold, args.seed)
+            references[contacts] = model, starts, want, np.array([s[0] for s in starts])
+        return references[contacts]
+
     began = time.perf_counter()
-    starts, want = record_states(base, model, args.states, args.hold, args.seed)
-    start_qpos = np.array([s[0] for s in starts])
     rows = []
     for text in args.candidate or ["default"]:
         env = envs.make(args.env, PhysicsOptions.parse(text))
+        model, starts, want, start_qpos = reference(env.options.contacts)
         got = candidate_steps(env, starts)
         row = {
             "env": args.env,
