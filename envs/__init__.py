@@ -28,21 +28,23 @@ from envs.base import Env, EnvState, Physics, PhysicsOptions
 from envs.dclaw import DClawPose, DClawTurn
 from envs.maze2d import Maze2d
 
-_REGISTRY: dict[str, Callable[[PhysicsOptions | None], Env]] = {
-    "maze2d_umaze": lambda o: Maze2d("umaze", options=o),
-    "maze2d_1way": lambda o: Maze2d("1way", options=o),
-    "maze2d_2way": lambda o: Maze2d("2way", options=o),
-    "maze2d_4way": lambda o: Maze2d("4way", options=o),
-    "maze2d_4way_diamond": lambda o: Maze2d("4way_diamond", options=o),
-    "maze2d_4way_plus": lambda o: Maze2d("4way_plus", options=o),
-    "maze2d_4way_room": lambda o: Maze2d("4way_room", options=o),
-    "maze2d_4way_room_tail": lambda o: Maze2d("4way_room_tail", options=o),
-    "maze2d_1way_long": lambda o: Maze2d("1way_long", options=o),
-    "maze2d_2way_long": lambda o: Maze2d("2way_long", options=o),
-    "maze2d_4way_long": lambda o: Maze2d("4way_long", options=o),
+# name: a factory of the env; it takes PhysicsOptions where the env's physics can be set (a factory
+# of no arguments registers an env that has only its own physics).
+_REGISTRY: dict[str, Callable[..., Env]] = {
+    "maze2d_umaze": lambda o=None: Maze2d("umaze", options=o),
+    "maze2d_1way": lambda o=None: Maze2d("1way", options=o),
+    "maze2d_2way": lambda o=None: Maze2d("2way", options=o),
+    "maze2d_4way": lambda o=None: Maze2d("4way", options=o),
+    "maze2d_4way_diamond": lambda o=None: Maze2d("4way_diamond", options=o),
+    "maze2d_4way_plus": lambda o=None: Maze2d("4way_plus", options=o),
+    "maze2d_4way_room": lambda o=None: Maze2d("4way_room", options=o),
+    "maze2d_4way_room_tail": lambda o=None: Maze2d("4way_room_tail", options=o),
+    "maze2d_1way_long": lambda o=None: Maze2d("1way_long", options=o),
+    "maze2d_2way_long": lambda o=None: Maze2d("2way_long", options=o),
+    "maze2d_4way_long": lambda o=None: Maze2d("4way_long", options=o),
     # The ant's maze stays the one it always had: at the ant's speed it is within 1.2x of Table II's
     # scale (benchmarks/maze_scale.py --ant), where the point mass's old 4way was 1.6x.
-    "antmaze_4way": lambda o: AntMaze("4way_long", name="antmaze_4way", options=o),
+    "antmaze_4way": lambda o=None: AntMaze("4way_long", name="antmaze_4way", options=o),
     "dclaw_pose": DClawPose,
     "dclaw_turn": DClawTurn,
 }
@@ -58,7 +60,10 @@ def make(name: str, options: PhysicsOptions | None = None) -> Env:
     ValueError listing the valid ones."""
     if name not in _REGISTRY:
         raise ValueError(f"unknown env {name!r}; valid envs: {', '.join(names())}")
-    return _REGISTRY[name](options)
+    factory = _REGISTRY[name]
+    if options is None or options == PhysicsOptions():
+        return factory()
+    return factory(options)
 
 
 __all__ = ["Env", "EnvState", "Physics", "PhysicsOptions", "make", "names"]

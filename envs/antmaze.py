@@ -64,6 +64,16 @@ def _leg_xml(
       </body>"""
 
 
+def _walls_xml(maze: Maze) -> str:
+    """The maze's wall boxes, 2 m tall, touched by what has WALL_BIT in its contype."""
+    return "\n".join(
+        f'    <geom name="wall{i}" type="box" pos="{cx:.4f} {cy:.4f} {WALL_HALF_HEIGHT}"'
+        f' size="{hx:.4f} {hy:.4f} {WALL_HALF_HEIGHT}" contype="0" conaffinity="{WALL_BIT}"'
+        ' rgba="0.7 0.5 0.3 1"/>'
+        for i, ((cx, cy), (hx, hy)) in enumerate(maze.wall_boxes())
+    )
+
+
 def ant_maze_xml(maze: Maze, visuals: bool = False, contacts: str = "feet_walls") -> str:
     """MJCF of D4RL's ant (gym's ant body: sphere torso of radius 0.25, four legs of capsules of
     radius 0.08, hips +-30 degrees, ankles 30 to 70 degrees, joint armature 1 and damping 1, density
@@ -80,12 +90,7 @@ def ant_maze_xml(maze: Maze, visuals: bool = False, contacts: str = "feet_walls"
     names which bodies touch the walls (``CONTACTS``).
     """
     torso, feet = CONTACTS[contacts]
-    walls = "\n".join(
-        f'    <geom name="wall{i}" type="box" pos="{cx:.4f} {cy:.4f} {WALL_HALF_HEIGHT}"'
-        f' size="{hx:.4f} {hy:.4f} {WALL_HALF_HEIGHT}" contype="0" conaffinity="{WALL_BIT}"'
-        ' rgba="0.7 0.5 0.3 1"/>'
-        for i, ((cx, cy), (hx, hy)) in enumerate(maze.wall_boxes())
-    )
+    walls = _walls_xml(maze)
     (cx, cy), (hx, hy) = maze.extent()
     goal = ""
     if visuals:

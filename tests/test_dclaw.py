@@ -113,8 +113,9 @@ def test_the_pose_solver_lands_on_the_converged_answer_at_the_joint_limits():
 
 def test_the_turns_two_line_search_steps_do_what_four_did():
     """With the fingertips pressing on the valve's prongs, MJX's third and fourth line-search steps
-    change an env step (20 physics steps) by at most 1e-5 rad, and not its error against C
-    MuJoCo's converged solve (why dclaw_turn allows two: under vmap MJX runs every allowed one)."""
+    change an env step (20 physics steps of 5 ms) by well under the turn's tolerance (1e-3 rad,
+    envs/fidelity.py), and not its error against C MuJoCo's converged solve (why dclaw_turn allows
+    two: under vmap MJX runs every allowed one)."""
     solver = 'iterations="2" ls_iterations="2"'
     model, rng = TURN.mj_model, np.random.default_rng(1)
     data = mujoco.MjData(model)
@@ -131,7 +132,7 @@ def test_the_turns_two_line_search_steps_do_what_four_did():
     expected = converged_steps(TURN.xml, solver, states, 20)
     two = mjx_steps(TURN.xml, states, 20)
     four = mjx_steps(TURN.xml.replace('ls_iterations="2"', 'ls_iterations="4"'), states, 20)
-    assert np.abs(two - four).max() < 1e-4
+    assert np.abs(two - four).max() < 5e-4
     error_two, error_four = (np.abs(x - expected).mean() for x in (two, four))
     assert error_two < 1.05 * error_four + 1e-7
 

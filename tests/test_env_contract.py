@@ -118,3 +118,29 @@ def test_carrying_the_integration_state_steps_exactly_as_carrying_all_of_mjx_dat
     lean = jax.jit(lambda s: jax.lax.scan(jax.vmap(lean_step), s, actions)[1])(start)
     assert np.abs(np.asarray(full)).max() > 0
     np.testing.assert_array_equal(np.asarray(lean), np.asarray(full))
+
+
+# Each env's other physics settings (docs/environments.md): the GPU's (``gpu_physics``, here on
+# MJX's JAX path) and every named collision-pair set besides the default. Slow: the same classes.
+PHYSICS_VARIANTS = {
+    "antmaze_4way": [envs.PhysicsOptions(contacts="torso_walls")],
+    "dclaw_pose": [envs.PhysicsOptions(impl="jax", substeps=5, integrator="implicitfast")],
+    "dclaw_turn": [envs.PhysicsOptions(contacts="robel_friction")],
+}
+
+
+def test_the_physics_variants_cover_every_env_setting():
+    for name in SIZES:
+        env = envs.make(name)
+        wanted = [envs.PhysicsOptions(contacts=c) for c in env.contacts[1:]]
+        if env.gpu_physics is not None and env.gpu_physics.impl != "warp":
+            wanted.append(envs.PhysicsOptions(**{**vars(env.gpu_physics), "impl": "jax"}))
+        assert sorted(map(repr, wanted)) == sorted(map(repr, PHYSICS_VARIANTS.get(name, []))), name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "name, options", [(n, o) for n, variants in PHYSICS_VARIANTS.items() for o in variants], ids=repr
+)
+def test_the_contract_under_other_physics(name, options):
+    check_contract(envs.make(name, options), name, SIZES[name])
