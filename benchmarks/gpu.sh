@@ -17,6 +17,11 @@
 # log, config and metrics into $OUT/runs.tgz every 30 s (one file: a command returns at most 8),
 # so what the runs learned comes back even if the machine goes. Carry .wheels.
 #   bash benchmarks/gpu.sh BUDGET_S [--stop] JOB...
+# What travels: a command carries at most 64 MiB, and results/ alone is 41 MiB, so leave it out of the
+# working tree for a hold (git sparse-checkout set --no-cone '/*' '!/results/'; git sparse-checkout
+# disable after). .wheels: mujoco, mujoco-core, mujoco-mjx, brax, tensorboardX, trimesh (18 MiB; the
+# rendering wheels mujoco-studio, glfw and pyopengl only for rendering); warp-lang in two parts
+# (benchmarks/bring_warp.sh).
 # --stop: at the end, stop the jobs (SIGINT: each saves a checkpoint and evaluates the step it
 # stopped at), for the last command of a hold. BUDGET_S must leave the command's limit (at most
 # 600 s) about 40 s, and 60 s more with --stop.
