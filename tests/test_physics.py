@@ -1,5 +1,7 @@
 """Each env's physics against C MuJoCo's converged solve, within the env's stated tolerance
-(``envs/fidelity.py``), and the MuJoCo Warp path against it and the JAX path."""
+(``envs/fidelity.py``), and the MuJoCo Warp path against it and the JAX path (on a card, with
+warp-lang: ``JAX_PLATFORMS=cuda python -m pytest -m gpu tests/test_physics.py``; conftest.py
+otherwise keeps JAX on the CPU)."""
 
 import numpy as np
 import pytest
