@@ -44,6 +44,11 @@ class SACConfig:
     """Target smoothing coefficient (the target is updated every gradient step)."""
     alpha: float = 0.4
     """Entropy temperature (fixed, as in the paper's Table I)."""
+    scale_alpha_by_action_size: bool = False
+    """Use alpha x 2 / action size: the entropy bonus weighs per action dimension what it does on
+    the 2-D mazes (0.4 x 2/9 = 0.089 on the claw, 0.1 on the ant), where a 9-D action's largest
+    entropy bonus at 0.4 (2.5 a step) outweighs the sparse reward (results/h100_2026-12-24_ant_claw/).
+    False: Table I's alpha for every task (the paper's)."""
     entropy_backup: bool | None = None
     """Put SAC's entropy bonus in the critic's target. Unset: standard SAC (on), except where the
     method or the trial's end needs a plain critic: LNT's reset critic (its abort threshold is a

@@ -154,3 +154,15 @@ def test_rnd_statistics_stay_finite_when_the_first_state_is_not_recorded():
         reward, state, _ = rnd.reward(state, o, jnp.bool_(True))
         assert np.isfinite(float(reward))
     assert np.isfinite(float(state.bonus_stats.std())) and np.isfinite(float(state.bonus_stats.mean))
+
+
+def test_alpha_scaled_by_action_size_is_the_mazes_temperature_per_dimension():
+    """scale_alpha_by_action_size: alpha x 2 / |A| in the update and in the target's bound; off, the
+    paper's alpha for every action size."""
+    paper = SAC(27, 9, SACConfig(alpha=0.4))
+    scaled = SAC(27, 9, SACConfig(alpha=0.4, scale_alpha_by_action_size=True))
+    maze = SAC(4, 2, SACConfig(alpha=0.4, scale_alpha_by_action_size=True))
+    assert float(paper.hyper().alpha) == pytest.approx(0.4)
+    assert float(scaled.hyper().alpha) == pytest.approx(0.4 * 2 / 9)
+    assert float(maze.hyper().alpha) == pytest.approx(0.4)
+    assert scaled.target_bound() == pytest.approx((1 + 0.4 * 2 * np.log(2.0)) / 0.01)

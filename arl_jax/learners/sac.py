@@ -59,6 +59,7 @@ class SAC:
         self.entropy_backup = entropy_backup if cfg.entropy_backup is None else cfg.entropy_backup
         self.obs_size = obs_size
         self.action_size = action_size
+        self.alpha = cfg.alpha * (2.0 / action_size if cfg.scale_alpha_by_action_size else 1.0)
         self.actor = Actor(cfg.hidden_sizes, action_size, dtype)
         self.critic = TwinCritic(cfg.hidden_sizes, dtype)
         # Adam's moments here; the learning rate is applied in update, so it may be a traced value.
@@ -68,7 +69,7 @@ class SAC:
         cfg = self.cfg
         return SACHyper(
             learning_rate=jnp.float32(cfg.learning_rate),
-            alpha=jnp.float32(cfg.alpha),
+            alpha=jnp.float32(self.alpha),
             discount=jnp.float32(cfg.discount),
             tau=jnp.float32(cfg.tau),
             entropy_backup=jnp.float32(self.entropy_backup),
@@ -80,7 +81,7 @@ class SAC:
         bonus of a tanh-squashed policy, whose entropy is at most action_size * log 2 (uniform on
         [-1, 1]^d); inf without discounting."""
         cfg = self.cfg
-        per_step = 1.0 + cfg.alpha * float(self.entropy_backup) * self.action_size * math.log(2.0)
+        per_step = 1.0 + self.alpha * float(self.entropy_backup) * self.action_size * math.log(2.0)
         return per_step / (1.0 - cfg.discount) if cfg.discount < 1.0 else math.inf
 
     def init(self, key: jax.Array) -> SACState:
