@@ -166,8 +166,7 @@ class Env(abc.ABC):
         impl = options.impl
         if options.integrator is not None and options.integrator not in INTEGRATORS:
             raise ValueError(f"integrator {options.integrator!r}; valid: {', '.join(INTEGRATORS)}")
-        if options.contacts is not None and options.contacts not in self.contacts:
-            raise ValueError(f"{self.name}: contacts {options.contacts!r}; valid: {', '.join(self.contacts)}")
+        contacts = self._chosen_contacts(options)
         for field in ("substeps", "iterations", "ls_iterations"):
             if (value := getattr(options, field)) is not None and value < 1:
                 raise ValueError(f"physics {field} must be at least 1, got {value}")
@@ -197,7 +196,7 @@ class Env(abc.ABC):
             integrator=integrator,
             iterations=int(opt.iterations),
             ls_iterations=int(opt.ls_iterations),
-            contacts=options.contacts or self.contacts[0],
+            contacts=contacts,
         )
         if impl == "warp":
             _quiet_warp()
@@ -288,9 +287,8 @@ class Env(abc.ABC):
             physics, _ = jax.lax.scan(
                 lambda p, _: (Physics.of(advance(self.mjx_data(p))), None), physics, None, self.n_substeps - 1
             )
-            data = advance(
-                self.mjx_data(physics)
-            )  # the last outside the loop: the observation may read any of it
+            # The last substep outside the loop: the observation may read any of its data.
+            data = advance(self.mjx_data(physics))
         return EnvState(data=Physics.of(data), obs=self._observe_after(data, action))
 
     def is_finite(self, state: EnvState) -> jax.Array:
