@@ -18,6 +18,8 @@ import typing
 from pathlib import Path
 from typing import Any
 
+from envs.base import PhysicsOptions
+
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 COMPUTE_DTYPES = ("auto", "float32", "bfloat16")
 DISC_INPUTS = ("state_action", "state")
@@ -187,27 +189,6 @@ class SpeedConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class PhysicsConfig:
-    """How the env's physics is simulated (``envs.PhysicsOptions``); unset keeps the env's own
-    setting (docs/environments.md has each env's, and why). The control period is the task's."""
-
-    impl: str = "auto"
-    """MJX implementation: jax (MJX's own, any device), warp (MuJoCo Warp: a CUDA card and
-    warp-lang, ``pip install 'arl-jax[gpu]'``), or auto: on a GPU the one measured faster for the
-    env (warp for dclaw_turn, where warp-lang is installed), jax elsewhere."""
-    substeps: int | None = None
-    """Physics steps per env step (the physics timestep is the control period over this)."""
-    integrator: str | None = None
-    """euler or implicitfast."""
-    iterations: int | None = None
-    """Newton iterations per physics step."""
-    ls_iterations: int | None = None
-    """Line-search steps per Newton iteration."""
-    contacts: str | None = None
-    """The env's named collision-pair set (antmaze: feet_walls or torso_walls)."""
-
-
-@dataclasses.dataclass(frozen=True)
 class Config:
     """Everything a training run needs. Defaults are the paper's Table I."""
 
@@ -255,8 +236,9 @@ class Config:
     """Checkpointing."""
     speed: SpeedConfig = SpeedConfig()
     """How the step runs (chunks, unrolling, dtype, devices): speed, not the algorithm."""
-    physics: PhysicsConfig = PhysicsConfig()
-    """How the env is simulated (implementation, substeps, solver, contacts)."""
+    physics: PhysicsOptions = PhysicsOptions()
+    """How the env is simulated (implementation, substeps, solver, contacts; ``envs.PhysicsOptions``,
+    each env's settings and why in docs/environments.md); unset fields keep the env's own."""
 
 
 def _field_types(cls) -> dict[str, Any]:

@@ -36,9 +36,9 @@ _LEGS = (  # name, direction of the leg in the torso frame (x, y), ankle axis, a
 # Collision bits: the floor has both, walls only WALL_BIT, so a geom of contype FLOOR_BIT touches the
 # floor alone and one of FLOOR_BIT | WALL_BIT touches floor and walls.
 FLOOR_BIT, WALL_BIT = 1, 2
-CONTACTS = {  # name: (torso's contype, feet's contype)
-    "feet_walls": (FLOOR_BIT | WALL_BIT, FLOOR_BIT | WALL_BIT),  # torso and feet vs floor and walls
-    "torso_walls": (FLOOR_BIT | WALL_BIT, FLOOR_BIT),  # feet vs the floor only
+CONTACTS = {  # name: the feet's contype (the torso touches floor and walls in both)
+    "feet_walls": FLOOR_BIT | WALL_BIT,
+    "torso_walls": FLOOR_BIT,
 }
 
 
@@ -89,7 +89,7 @@ def ant_maze_xml(maze: Maze, visuals: bool = False, contacts: str = "feet_walls"
     differ). ``visuals`` adds the goal region as a translucent disc (rendering only). ``contacts``
     names which bodies touch the walls (``CONTACTS``).
     """
-    torso, feet = CONTACTS[contacts]
+    feet = CONTACTS[contacts]
     walls = _walls_xml(maze)
     (cx, cy), (hx, hy) = maze.extent()
     goal = ""
@@ -127,7 +127,8 @@ def ant_maze_xml(maze: Maze, visuals: bool = False, contacts: str = "feet_walls"
 {goal}
     <body name="torso" pos="0 0 0.75">
       <freejoint name="root"/>
-      <geom name="torso" type="sphere" size="0.25" contype="{torso}" conaffinity="0" rgba="0.3 0.9 0.5 1"/>
+      <geom name="torso" type="sphere" size="0.25" contype="{FLOOR_BIT | WALL_BIT}" conaffinity="0"
+            rgba="0.3 0.9 0.5 1"/>
 {legs}
     </body>
   </worldbody>

@@ -26,7 +26,6 @@ Algorithm 1's lines, and where each is done (the README has the same table):
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import jax
@@ -229,11 +228,7 @@ class Trainer:
 
     def __init__(self, cfg: Config, env: envs.Env | None = None):
         self.cfg = cfg
-        self.env = (
-            env
-            if env is not None
-            else envs.make(cfg.env, envs.PhysicsOptions(**dataclasses.asdict(cfg.physics)))
-        )
+        self.env = env if env is not None else envs.make(cfg.env, cfg.physics)
         self.groups = program_groups(cfg)
         self.methods = Methods.of(self.groups)
         self.derived = derived(cfg, self.env.max_episode_steps)
