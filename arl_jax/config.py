@@ -50,7 +50,8 @@ class SACConfig:
     """Use alpha x 2 / action size: the entropy bonus weighs per action dimension what it does on
     the 2-D mazes (0.4 x 2/9 = 0.089 on the claw, 0.1 on the ant), where a 9-D action's largest
     entropy bonus at 0.4 (2.5 a step) outweighs the sparse reward (results/h100_2026-12-24_ant_claw/).
-    False: Table I's alpha for every task (the paper's)."""
+    On for the forward policy (results/h200_2026-12-24_pose_ant_scaled_alpha/); no change on the
+    mazes. False: Table I's alpha for every task (the paper's)."""
     entropy_backup: bool | None = None
     """Put SAC's entropy bonus in the critic's target. Unset: standard SAC (on), except where the
     method or the trial's end needs a plain critic: LNT's reset critic (its abort threshold is a
@@ -218,7 +219,7 @@ class Config:
     """Env steps between evaluations (and metric rows)."""
     eval_episodes: int = 100
     """Episodes from uniform valid initial states per evaluation and seed."""
-    forward: SACConfig = SACConfig(learning_rate=1e-4)
+    forward: SACConfig = SACConfig(learning_rate=1e-4, scale_alpha_by_action_size=True)
     """Forward policy (sparse task reward)."""
     reset: SACConfig = SACConfig(learning_rate=3e-5)
     """Reset policy (RND novelty reward)."""

@@ -104,3 +104,19 @@ def test_a_saved_run_is_read_as_the_maze_it_trained_on(tmp_path):
     assert env_read(list(LAYOUTS["4way"])) == "maze2d_4way"
     assert env_read(list(LAYOUTS["4way"]), env="maze2d_4way_diamond_tail") == "maze2d_4way"
     assert env_read(None) == "maze2d_4way_long"
+
+
+def test_a_run_saved_before_the_scaled_temperature_keeps_table_one_alpha(tmp_path):
+    """The forward temperature scales with the action size by default; a run saved before the key
+    existed trained on Table I's alpha as is, and is read back so (a later key's value is kept)."""
+    import json
+
+    from arl_jax.run.saved import read_meta
+
+    def scaled(forward):
+        (tmp_path / "config.json").write_text(json.dumps({"config": {"env": "dclaw_pose", "forward": forward}}))
+        return read_meta(tmp_path)["config"]["forward"]["scale_alpha_by_action_size"]
+
+    assert config_lib.Config().forward.scale_alpha_by_action_size is True
+    assert scaled({"alpha": 0.4}) is False
+    assert scaled({"alpha": 0.4, "scale_alpha_by_action_size": True}) is True

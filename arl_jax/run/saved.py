@@ -46,6 +46,10 @@ PHYSICS_BEFORE_2026_12_24 = {
 }
 
 
+# A run saved before 2026-12-24's forward.scale_alpha_by_action_size (on by default since) used
+# Table I's alpha as is: read_meta pins it off.
+
+
 # What a saved train state's shapes depend on: a resume may not change these.
 SHAPE_KEYS = (
     "env",
@@ -80,6 +84,9 @@ def read_meta(run_dir: Path) -> dict:
         meta["config"] = {**meta["config"], "env": RENAMED_ENVS[env]}
     elif isinstance(recorded, list) and env.startswith("maze2d_"):
         meta["config"] = {**meta["config"], "env": maze_env_of(env, recorded)}
+    forward = meta["config"].get("forward")
+    if isinstance(forward, dict) and "scale_alpha_by_action_size" not in forward:
+        meta["config"] = {**meta["config"], "forward": {**forward, "scale_alpha_by_action_size": False}}
     if "physics" not in meta["config"]:
         meta["config"] = {**meta["config"], "physics": PHYSICS_BEFORE_2026_12_24.get(env, {"impl": "jax"})}
     return meta
