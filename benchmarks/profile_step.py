@@ -63,6 +63,12 @@ def instructions(hlo_text: str, names: set[str]) -> dict[str, tuple[str, str, in
     return out
 
 
+def _key(name: str) -> str:
+    """An instruction's name as the compiled text and the trace may each spell it (``%`` and the
+    ``.`` that a GPU kernel's name turns into ``_``)."""
+    return name.lstrip("%").replace(".", "_").replace("-", "_")
+
+
 def device_events(xplane: str):
     """(hlo_op, duration_ns) of every kernel (GPU) or XLA thunk (CPU) the trace holds."""
     data = ProfileData.from_file(xplane)
@@ -71,7 +77,7 @@ def device_events(xplane: str):
             continue
         for line in plane.lines:
             for event in line.events:
-                stats = dict(event.stats)
+                stats = {k: v for k, v in event.stats}
                 op = stats.get("hlo_op")
                 if op is not None:
                     yield str(op), float(event.duration_ns)
@@ -103,12 +109,14 @@ def main(argv=None) -> int:
     xplane = sorted(glob.glob(f"{trace_dir}/**/*.xplane.pb", recursive=True))[-1]
 
     time_ns, written, read, launches = (collections.Counter() for _ in range(4))
-    unknown = 0
+    unknown: collections.Counter[str] = collections.Counter()
+    by_key = {_key(name): row for name, row in table.items()}
     for op, duration in device_events(xplane):
-        stage, opcode, out_bytes, in_bytes = table.get(op, ("(not in the program)", "", 0, 0))
+        stage, opcode, out_bytes, in_bytes = by_key.get(_key(op), ("(not in the program)", "", 0, 0))
         if opcode in _CONTAINERS:  # a CPU thunk that times the kernels inside it
             continue
-        unknown += op not in table
+        if _key(op) not in by_key:
+            unknown[op] += 1
         time_ns[stage] += duration
         written[stage] += out_bytes
         read[stage] += in_bytes
@@ -125,7 +133,8 @@ def main(argv=None) -> int:
         "overrides": args.set,
         "versions": versions(),
         "kernel_us_per_step": total_us,
-        "events_not_in_program": unknown,
+        "events_not_in_program": sum(unknown.values()),
+        "names_not_in_program": dict(unknown.most_common(12)),
         "by_stage": {
             s: {
                 "us_per_step": time_ns[s] / 1e3 / steps,
