@@ -7,17 +7,31 @@ dedicated flags (--env, --method, --seeds, --steps, --seed).
 
 from __future__ import annotations
 
-import argparse
-import errno
+import os
 import signal
 import sys
-import time
-from pathlib import Path
 
-import envs
-from arl_jax import config as config_lib
-from arl_jax.algorithm.curriculum import RULES
-from arl_jax.run import saved as saved_lib
+
+def _stop_before_the_run(signum, frame):
+    """A signal while the command starts up (imports, config): one line, nothing written."""
+    name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+    sys.stderr.write(f"{name}: stopped before the run began; nothing was written\n")
+    os._exit(128 + signum)
+
+
+if __name__ == "__main__":  # first, so a Ctrl-C during the imports below is not lost in them
+    for _signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(_signum, _stop_before_the_run)
+
+import argparse  # noqa: E402
+import errno  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import envs  # noqa: E402
+from arl_jax import config as config_lib  # noqa: E402
+from arl_jax.algorithm.curriculum import RULES  # noqa: E402
+from arl_jax.run import saved as saved_lib  # noqa: E402
 
 DISK_FULL = 3  # the exit code of a run stopped by a full disk (checkpoint.DiskFull)
 
@@ -184,6 +198,12 @@ def _main(argv: list[str] | None, as_process: bool) -> int:
     }
     try:
         overrides = args.set + sweep_overrides(args.sweep)
+        from arl_jax.algorithm.sharding import initialize_distributed
+
+        # Before any JAX call (the backend check below is one): jax.distributed must come first.
+        initialize_distributed(
+            args.coordinator, args.num_processes, args.process_id, args.coordinator_timeout
+        )
         if args.resume:
             cfg, out = resume_config(Path(args.resume), args.config, overrides, flags)
         else:
@@ -197,12 +217,7 @@ def _main(argv: list[str] | None, as_process: bool) -> int:
             cfg = config_lib.with_concrete_dtype(cfg, backend())
             methods = "+".join(cfg.sweep_method) or cfg.method
             out = args.out or Path("runs") / f"{cfg.env}-{methods}-{time.strftime('%Y%m%d-%H%M%S')}"
-        from arl_jax.algorithm.sharding import initialize_distributed
-        from arl_jax.run.runner import train  # imports jax; after argument errors are reported
-
-        initialize_distributed(
-            args.coordinator, args.num_processes, args.process_id, args.coordinator_timeout
-        )
+        from arl_jax.run.runner import train
 
         run_dir = train(
             cfg, out, progress=not args.no_progress, resume=bool(args.resume), hard_quit=as_process

@@ -33,8 +33,21 @@ from arl_jax.run.host import check_memory, versions
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from throughput import benchmark_config, chunk_program  # noqa: E402
 
-_DTYPE_BYTES = {"f64": 8, "s64": 8, "u64": 8, "f32": 4, "s32": 4, "u32": 4, "bf16": 2, "f16": 2,
-                "s16": 2, "u16": 2, "s8": 1, "u8": 1, "pred": 1}
+_DTYPE_BYTES = {
+    "f64": 8,
+    "s64": 8,
+    "u64": 8,
+    "f32": 4,
+    "s32": 4,
+    "u32": 4,
+    "bf16": 2,
+    "f16": 2,
+    "s16": 2,
+    "u16": 2,
+    "s8": 1,
+    "u8": 1,
+    "pred": 1,
+}
 _SHAPE = re.compile(r"\b(f64|s64|u64|f32|s32|u32|bf16|f16|s16|u16|s8|u8|pred)\[([\d,]*)\]")
 _CONTAINERS = {"while", "conditional", "call"}
 _LINE = re.compile(r"^\s*(?:ROOT )?%?([\w.\-]+) = (.*?) ([\w\-]+)\((.*)$")
@@ -58,8 +71,12 @@ def instructions(hlo_text: str, names: set[str]) -> dict[str, tuple[str, str, in
         path = [p for p in (op_name.group(1).split("/") if op_name else []) if p in names]
         path = [p for i, p in enumerate(path) if i == 0 or p != path[i - 1]]
         operands = re.findall(r"%([\w.\-]+)", rest.split(")")[0])
-        out[name] = ("/".join(path) or "(other)", op, result_bytes[name],
-                     sum(result_bytes.get(o, 0) for o in operands))
+        out[name] = (
+            "/".join(path) or "(other)",
+            op,
+            result_bytes[name],
+            sum(result_bytes.get(o, 0) for o in operands),
+        )
     return out
 
 
@@ -150,8 +167,8 @@ def main(argv=None) -> int:
     print(f"{'stage':<44} {'us/step':>9} {'share':>6} {'kernels':>8} {'MB written':>11} {'MB read<=':>10}")
     for s, r in row["by_stage"].items():
         print(
-            f"{s:<44} {r['us_per_step']:>9.1f} {r['us_per_step'] / total_us:>6.1%} {r['launches_per_step']:>8.1f}"
-            f" {r['mb_written_per_step']:>11.2f} {r['mb_read_at_most_per_step']:>10.2f}"
+            f"{s:<44} {r['us_per_step']:>9.1f} {r['us_per_step'] / total_us:>6.1%}"
+            f" {r['launches_per_step']:>8.1f} {r['mb_written_per_step']:>11.2f} {r['mb_read_at_most_per_step']:>10.2f}"
         )
     return 0
 

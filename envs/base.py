@@ -198,10 +198,13 @@ class Env(abc.ABC):
             ls_iterations=int(opt.ls_iterations),
             contacts=contacts,
         )
+        # This process's own device: under jax.distributed, jax.devices()[0] (MJX's default) may be
+        # another host's.
+        device = jax.local_devices()[0]
         if impl == "warp":
             _quiet_warp()
             with contextlib.redirect_stdout(io.StringIO()):
-                model = mjx.put_model(self.mj_model, impl="warp")
+                model = mjx.put_model(self.mj_model, device=device, impl="warp")
                 # MuJoCo Warp prints from inside its kernels each step that hits its iteration limit
                 # (by design here: the limit is the setting); the JAX path is silent alike.
                 self.mjx_model = model.replace(
@@ -209,13 +212,14 @@ class Env(abc.ABC):
                 )
                 self._data_template = mjx.make_data(
                     self.mj_model,
+                    device=device,
                     impl="warp",
                     naconmax=max(1, self.max_contacts) * self.warp_max_worlds,
                     njmax=self.max_constraints,
                 )
         else:
-            self.mjx_model = mjx.put_model(self.mj_model)
-            self._data_template = mjx.make_data(self.mjx_model)
+            self.mjx_model = mjx.put_model(self.mj_model, device=device)
+            self._data_template = mjx.make_data(self.mjx_model, device=device)
 
     def _chosen_contacts(self, options: PhysicsOptions | None) -> str:
         """The collision-pair set ``options`` names (the default: the first of ``contacts``), for a

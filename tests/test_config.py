@@ -114,7 +114,9 @@ def test_a_run_saved_before_the_scaled_temperature_keeps_table_one_alpha(tmp_pat
     from arl_jax.run.saved import read_meta
 
     def scaled(forward):
-        (tmp_path / "config.json").write_text(json.dumps({"config": {"env": "dclaw_pose", "forward": forward}}))
+        (tmp_path / "config.json").write_text(
+            json.dumps({"config": {"env": "dclaw_pose", "forward": forward}})
+        )
         return read_meta(tmp_path)["config"]["forward"]["scale_alpha_by_action_size"]
 
     assert config_lib.Config().forward.scale_alpha_by_action_size is True

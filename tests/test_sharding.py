@@ -3,6 +3,7 @@
 import json
 import os
 import shutil
+import socket
 import subprocess
 import sys
 import textwrap
@@ -81,3 +82,62 @@ def test_four_devices_equal_one_and_resume_on_one(tmp_path):
     shutil.rmtree(resumed / "checkpoints" / "400")
     assert train.main(["--resume", str(resumed), "--no-progress"]) == 0
     assert_rows_close(metric_rows(resumed / "metrics.jsonl"), metric_rows(four / "metrics.jsonl"))
+
+
+def test_two_processes_equal_one_process_on_two_devices(tmp_path):
+    """A multi-host run from the command line: two processes on localhost, one CPU device each
+    (jax.distributed, gloo collectives), one seed each, write the same metrics as one process whose
+    two devices run the same two seeds (the same per-device programs, so the same floats)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {
+        **os.environ,
+        "JAX_PLATFORMS": "cpu",
+        "JAX_COMPILATION_CACHE_DIR": jax.config.jax_compilation_cache_dir,  # as conftest's
+    }
+    run = [
+        sys.executable,
+        "-m",
+        "arl_jax.train",
+        "--config",
+        "tiny",
+        "--seeds",
+        "2",
+        "--steps",
+        "200",
+        "--no-progress",
+    ]
+    hosts = [
+        subprocess.Popen(
+            run
+            + [
+                "--out",
+                str(tmp_path / "hosts"),
+                "--coordinator",
+                f"127.0.0.1:{port}",
+                "--num-processes",
+                "2",
+                "--process-id",
+                str(i),
+            ],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for i in (0, 1)
+    ]
+    one = subprocess.run(
+        run + ["--out", str(tmp_path / "one")],
+        env={**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"},
+        capture_output=True,
+        text=True,
+    )
+    outputs = [p.communicate()[0] for p in hosts]
+    assert [p.returncode for p in hosts] == [0, 0], outputs[0][-2000:] + outputs[1][-2000:]
+    assert one.returncode == 0, one.stderr[-2000:]
+    assert json.loads((tmp_path / "hosts" / "config.json").read_text())["devices"] == 2
+    rows = metric_rows(tmp_path / "hosts" / "metrics.jsonl")
+    assert {r["seed"] for r in rows} == {0, 1}
+    assert rows == metric_rows(tmp_path / "one" / "metrics.jsonl")

@@ -228,3 +228,18 @@ def test_the_eta_is_timed_from_after_the_compiles_a_new_or_resumed_run_makes(tmp
     restarts.clear()
     assert train.main(["--resume", str(run), "--steps", "600", "--no-progress"]) == 0
     assert restarts == [500, 600]  # after the first chunk, and after the evaluation at 600
+
+
+@pytest.mark.parametrize("delay", [0.3, 1.0, 2.0])
+def test_a_ctrl_c_in_the_first_seconds_stops_at_once_in_one_line(tmp_path, delay):
+    """From process start on (imports, config, the run's set-up and compile): exit 130 within
+    seconds, one line said, no run directory left."""
+    run = tmp_path / "run"
+    proc = _start(run)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    lines = [line for line in err.splitlines() if line.strip() and "Failed to import" not in line]
+    assert proc.returncode == 130, err[-2000:]
+    assert len(lines) == 1 and "Ctrl-C: stopped before" in lines[0], err[-2000:]
+    assert not run.exists()

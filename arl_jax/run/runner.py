@@ -76,6 +76,10 @@ class StopRequest:
             print(f"{name} again: quitting now; the newest checkpoint is {self.last_saved}", file=sys.stderr)
             self.quit()
         self.requested, self.signum = True, signum
+        if not self.training and self.hard_quit:
+            # Nothing to save yet, and a compile would hold a flag unread for minutes: stop now.
+            print(f"{name}: stopped before training started (nothing to save)", file=sys.stderr)
+            self.quit(signum)
         if not self.training:
             print(
                 f"{name}: stopping before training starts (nothing to save) once the work in flight "
@@ -95,13 +99,13 @@ class StopRequest:
             file=sys.stderr,
         )
 
-    def quit(self) -> None:
+    def quit(self, signum: int = signal.SIGINT) -> None:
         self.before_quit()
         if self.hard_quit:
             sys.stdout.flush()
             sys.stderr.flush()
-            os._exit(128 + signal.SIGINT)
-        raise Stopped(signal.SIGINT)
+            os._exit(128 + signum)
+        raise Stopped(signum)
 
     def __enter__(self):
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -266,7 +270,7 @@ class Run:
 
     def __init__(self, cfg: Config, trainer: Trainer, run_dir: RunDirectory, resume: bool, stop: StopRequest):
         self.cfg, self.trainer, self.dir = cfg, trainer, run_dir
-        device = jax.devices()[0]
+        device = jax.local_devices()[0]
         n_devices = sharding.device_count_for(trainer.n_seeds, cfg.speed.devices)
         mesh = sharding.seed_mesh(n_devices)
         check_memory(trainer, device, n_devices)
