@@ -168,7 +168,8 @@ def main(argv=None) -> int:
     for s, r in row["by_stage"].items():
         print(
             f"{s:<44} {r['us_per_step']:>9.1f} {r['us_per_step'] / total_us:>6.1%}"
-            f" {r['launches_per_step']:>8.1f} {r['mb_written_per_step']:>11.2f} {r['mb_read_at_most_per_step']:>10.2f}"
+            f" {r['launches_per_step']:>8.1f} {r['mb_written_per_step']:>11.2f}"
+            f" {r['mb_read_at_most_per_step']:>10.2f}"
         )
     return 0
 
