@@ -359,6 +359,8 @@ def resolve_config_path(name: str | Path) -> Path:
     for candidate in (path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.toml"):
         if candidate.is_file():
             return candidate
+    if path.is_dir():
+        raise ConfigError(f"config file {str(name)!r} is a folder; give a TOML file or a name in configs/")
     available = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
     raise ConfigError(f"config file {str(name)!r} not found; configs/ has: {available}")
 
@@ -378,6 +380,8 @@ def load(
                 cfg = _apply(cfg, tomllib.load(f))
             except tomllib.TOMLDecodeError as e:
                 raise ConfigError(f"{path}: not valid TOML: {e}") from None
+            except UnicodeDecodeError:
+                raise ConfigError(f"{path}: not a text file (a TOML config is UTF-8 text)") from None
     if overrides:
         cfg = _apply(cfg, parse_overrides(overrides))
     if fields:
@@ -425,10 +429,24 @@ def need(ok: bool, message: str) -> None:
         raise ConfigError(message)
 
 
+# The largest count any array shape or step counter may hold (int32, JAX's default integer).
+MAX_COUNT = 2**31 - 1
+# Episodes per seed and evaluation: far past any use (the paper's 100), far below what fits.
+MAX_EVAL_EPISODES = 1_000_000
+_FLOAT32_MAX = 3.4028234663852886e38
+
+
 def validate(cfg: Config) -> None:
     """Reject impossible values with a message naming the key."""
     for key, value in _numbers(cfg):
         need(math.isfinite(value), f"{key} must be a finite number, got {value}")
+        need(abs(value) <= _FLOAT32_MAX, f"{key} must fit in float32 (at most 3.4e38), got {value:g}")
+    for key, value in _counts(cfg):
+        need(value <= MAX_COUNT, f"{key} must be at most {MAX_COUNT:,} (it sizes arrays), got {value:,}")
+    need(
+        cfg.eval_episodes <= MAX_EVAL_EPISODES,
+        f"eval_episodes must be at most {MAX_EVAL_EPISODES:,}, got {cfg.eval_episodes:,}",
+    )
     need(-(2**63) <= cfg.seed < 2**63, f"seed must fit in 64 bits, got {cfg.seed}")
     need(cfg.seeds >= 1, f"seeds must be >= 1, got {cfg.seeds}")
     need(cfg.first_seed >= 0, f"first_seed must be >= 0, got {cfg.first_seed}")
@@ -493,7 +511,7 @@ def validate_learners(cfg: Config) -> None:
     need(cfg.rnd.std_window >= 1, f"rnd.std_window must be >= 1, got {cfg.rnd.std_window}")
     for section in ("forward", "reset"):
         s = getattr(cfg, section)
-        need(s.learning_rate > 0, f"{section}.learning_rate must be > 0")
+        need(0 < s.learning_rate <= 1, f"{section}.learning_rate must lie in (0, 1], got {s.learning_rate:g}")
         need(0.0 <= s.discount <= 1.0, f"{section}.discount must lie in [0, 1]")
         need(0.0 < s.tau <= 1.0, f"{section}.tau must lie in (0, 1]")
         need(s.alpha >= 0.0, f"{section}.alpha must be >= 0")
@@ -503,11 +521,23 @@ def validate_learners(cfg: Config) -> None:
             )
     for section in ("rnd", "disc"):
         rate = getattr(cfg, section).learning_rate
-        need(rate > 0, f"{section}.learning_rate must be > 0, got {rate}")
+        need(0 < rate <= 1, f"{section}.learning_rate must lie in (0, 1], got {rate:g}")
     need(cfg.rnd.embedding_size >= 1, f"rnd.embedding_size must be >= 1, got {cfg.rnd.embedding_size}")
     for section in ("forward", "reset", "rnd", "disc"):
         sizes = getattr(cfg, section).hidden_sizes
         need(len(sizes) >= 1 and all(w >= 1 for w in sizes), f"{section}.hidden_sizes must be positive")
+
+
+def _counts(cfg, prefix: str = ""):
+    """(key, value) of every integer set in ``cfg`` but the seed (tuples' items too)."""
+    for f in dataclasses.fields(cfg):
+        value, key = getattr(cfg, f.name), f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            yield from _counts(value, f"{key}.")
+        elif isinstance(value, int) and not isinstance(value, bool) and key != "seed":
+            yield key, value
+        elif isinstance(value, tuple):
+            yield from ((key, v) for v in value if isinstance(v, int) and not isinstance(v, bool))
 
 
 def _numbers(cfg, prefix: str = ""):

@@ -21,6 +21,7 @@ from arl_jax import labels
 from arl_jax.algorithm.trainer import Trainer, trainer_for
 from arl_jax.run import checkpoint as checkpoint_lib
 from arl_jax.run import saved
+from arl_jax.run.arguments import ArgumentParser
 from arl_jax.run.paths import unwritable_file
 from arl_jax.run.run_dir import RunDirectory
 
@@ -78,7 +79,7 @@ def _load(target: Path, seed_index: int | None, buffers: bool = False):
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="python -m arl_jax.evaluate",
         description="AS and SR of a checkpoint's deterministic forward policy.",
     )
@@ -111,8 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     import absl.logging
 
     absl.logging.set_verbosity("error")  # Orbax's notes on read-only managers
-    if args.episodes is not None and args.episodes < 1:
-        p.error("--episodes must be >= 1")
+    if args.episodes is not None and not 1 <= args.episodes <= config_lib.MAX_EVAL_EPISODES:
+        p.error(f"--episodes must lie in [1, {config_lib.MAX_EVAL_EPISODES:,}], got {args.episodes:,}")
     if args.video_episodes < 1:
         p.error("--video-episodes must be >= 1")
     if args.video and args.video.suffix.lower() != ".mp4":

@@ -39,6 +39,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from arl_jax.run.arguments import ArgumentParser
 from arl_jax.run.metrics_file import parse_rows, read_lines  # noqa: E402
 from arl_jax.run.paths import unwritable_folder  # noqa: E402
 from arl_jax.run.run_dir import RunDirectory  # noqa: E402
@@ -627,7 +628,7 @@ def write_all(runs, run_dirs: list[Path], out: Path, curriculum_seed: int | None
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="python -m arl_jax.plot",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -644,6 +645,11 @@ def main(argv: list[str] | None = None) -> int:
         help="curriculum figures of seed I alone (default: the mean over each group's seeds)",
     )
     args = p.parse_args(argv)
+    # A run named twice (plot A A, or A and ./A) is one run: its rows counted once.
+    unique: dict[Path, Path] = {}
+    for run in args.runs:
+        unique.setdefault(run.resolve(), run)
+    args.runs = list(unique.values())
     try:
         runs = [load_run(r) for r in args.runs]
     except RunError as e:

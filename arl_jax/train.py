@@ -32,6 +32,7 @@ import envs  # noqa: E402
 from arl_jax import config as config_lib  # noqa: E402
 from arl_jax.algorithm.curriculum import RULES  # noqa: E402
 from arl_jax.run import saved as saved_lib  # noqa: E402
+from arl_jax.run.arguments import ArgumentParser  # noqa: E402
 
 DISK_FULL = 3  # the exit code of a run stopped by a full disk (checkpoint.DiskFull)
 
@@ -59,7 +60,7 @@ def sweep_overrides(sweeps: list[str]) -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="python -m arl_jax.train",
         description="Train autonomous RL (reset-free) agents, all seeds in one jitted, vmapped program.",
         epilog="Settable keys for --set: " + ", ".join(config_lib.valid_keys()),
@@ -127,6 +128,7 @@ def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict)
 
     directory = RunDirectory(run_dir)
     directory.refuse_if_running()
+    directory.check_rows()  # a damaged metrics.jsonl is refused now, not after the compile
     saved, pinned = saved_lib.saved_run(run_dir)
     cfg = config_lib.load(config_file, overrides, base=saved, **flags)
     done = max(directory.checkpoint_steps(), default=0)
@@ -140,7 +142,7 @@ def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict)
         raise config_lib.ConfigError(
             f"cannot resume {run_dir} with a config that changes the train state: " + "; ".join(differences)
         )
-    return cfg, run_dir
+    return cfg, run_dir, done
 
 
 def cpu_note(overrides: list[str], flags: dict) -> str:
@@ -205,7 +207,14 @@ def _main(argv: list[str] | None, as_process: bool) -> int:
             args.coordinator, args.num_processes, args.process_id, args.coordinator_timeout
         )
         if args.resume:
-            cfg, out = resume_config(Path(args.resume), args.config, overrides, flags)
+            cfg, out, done = resume_config(Path(args.resume), args.config, overrides, flags)
+            if done >= cfg.steps:
+                print(
+                    f"{out} has trained all its {cfg.steps:,} steps: nothing to do (--steps N, N above "
+                    f"{done:,}, trains it on)",
+                    file=sys.stderr,
+                )
+                return 0
         else:
             config_file = args.config
             if config_file is None and not args.paper and not has_accelerator():

@@ -274,4 +274,11 @@ def test_what_evaluate_cannot_read_is_one_line_and_a_failed_first_save_says_noth
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "config.json is damaged" in err[0], err
     kept = checkpoint_lib._what_is_kept(checkpoint_lib.manager(tmp_path / "empty", keep=3), 200)
-    assert kept.startswith("no earlier checkpoint exists")
+    assert kept.startswith("no checkpoint was saved before it, so nothing of the run is kept")
+
+
+def test_sizes_are_said_in_the_unit_that_fits():
+    assert checkpoint_lib.size(640 * 2**10) == "640 KiB"
+    assert checkpoint_lib.size(12.3 * 2**20) == "12.3 MiB"
+    assert checkpoint_lib.size(1.5 * 2**30) == "1.50 GiB"
+    assert checkpoint_lib.size(1000) == "1000 bytes"

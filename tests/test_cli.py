@@ -53,8 +53,38 @@ def test_cli_rejects_unknown_keys_and_envs(tmp_path, capsys):
     assert "curriculum.lamda1" in err and "curriculum.lambda1" in err
     assert train.main(["--config", "tiny", "--set", "buffer.capacity=10", "--out", str(tmp_path)]) == 2
     assert "one trial fits" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        train.main(["--env", "maze9"])
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--env", "maze9"], "invalid choice: 'maze9' (choose from"),
+        (["--method", "sac"], "invalid choice: 'sac' (choose from 'lnt'"),
+        (["--config", "{tmp}"], "is a folder"),
+        (["--config", "{tmp}/bin.toml"], "bin.toml: not a text file"),
+    ],
+    ids=["an unknown env", "an unknown method", "a config folder", "a binary config"],
+)
+def test_a_bad_flag_or_config_file_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
+    (tmp_path / "bin.toml").write_bytes(bytes([0x9A, 0x9B, 0x3D, 0x31, 0x0A]))
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    try:
+        code = train.main([*argv, "--out", str(tmp_path / "run")])
+    except SystemExit as e:  # argparse's own exit, after its one line
+        code = e.code
+    err = [line for line in capsys.readouterr().err.splitlines() if "Failed to import" not in line]
+    assert code == 2 and len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "run").exists()
+
+
+def test_evaluate_refuses_a_huge_episode_count_in_one_line(tmp_path, capsys):
+    from arl_jax import evaluate
+
+    with pytest.raises(SystemExit) as e:
+        evaluate.main([str(tmp_path), "--episodes", "1000000000"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "--episodes must lie in [1, 1,000,000]" in err[0], err
 
 
 def test_cli_help_lists_settable_keys():
@@ -191,6 +221,11 @@ BAD_INPUTS = [
     (["--coordinator", "127.0.0.1:9"], "--coordinator needs --num-processes N and --process-id I"),
     (["--process-id", "1"], "--num-processes and --process-id need --coordinator"),
     (["--sweep", "method="], "--sweep 'method=': give at least one value"),
+    (["--steps", "100000000000000000000"], "steps must be at most 2,147,483,647 (it sizes arrays)"),
+    (["--set", "forward.learning_rate=1e300"], "forward.learning_rate must fit in float32"),
+    (["--set", "disc.learning_rate=3"], "disc.learning_rate must lie in (0, 1], got 3"),
+    (["--set", "eval_episodes=1000000000"], "eval_episodes must be at most 1,000,000"),
+    (["--set", "batch_size=1000000000"], "GiB of temporaries per device"),
 ]
 
 

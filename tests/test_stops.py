@@ -54,9 +54,16 @@ def test_a_run_killed_before_its_first_chunk_can_be_started_again_in_its_folder(
         subprocess.run(["rm", "-r", str(folder)], check=True)
     (run / "metrics.jsonl").write_text("\n".join(rows) + "\n")
     assert train.main([*TINY, "--out", str(run)]) == 0
-    # One that trained is never overwritten.
+    # One that trained is never overwritten; the refusal, and a resume of the finished run, touch
+    # no file (run.lock included) and say so in one line.
+    capsys.readouterr()
+    before = {p.name: (p.stat().st_mtime_ns, p.stat().st_size) for p in run.iterdir()}
     assert train.main([*TINY, "--out", str(run)]) == 2
     assert "already holds a run" in capsys.readouterr().err
+    assert train.main(["--resume", str(run), "--no-progress"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "has trained all its 400 steps: nothing to do" in err[0], err
+    assert {p.name: (p.stat().st_mtime_ns, p.stat().st_size) for p in run.iterdir()} == before
 
 
 def test_unwritable_plot_and_heatmap_paths_name_the_real_cause(tmp_path, capsys):
@@ -191,7 +198,7 @@ def test_a_full_disk_at_a_save_is_one_line_keeps_the_older_checkpoint_and_resume
     assert train.main([*TINY, "--out", str(run)]) == train.DISK_FULL
     err = [line for line in capsys.readouterr().err.splitlines() if "warp" not in line]
     assert len(err) == 1, err
-    assert "no room for the checkpoint at step 400" in err[0] and "GiB are free" in err[0], err
+    assert "no room for the checkpoint at step 400" in err[0] and "1000 bytes are free" in err[0], err
     assert (
         "kept: the checkpoint at step 200 and the metrics so far; free space, then continue "
         f"with --resume {run}" in err[0]

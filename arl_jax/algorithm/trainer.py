@@ -267,6 +267,19 @@ class Trainer:
         per = buffer_lib.nbytes(self.derived.buffer_capacity, self.env.observation_size, self.env.action_size)
         return 2 * self.n_seeds * per
 
+    def batch_bytes(self) -> int:
+        """An estimate of the bytes one step's updates hold in batch-sized temporaries, all seeds:
+        each network's layer outputs, their gradients and pre-activations (float32) for every
+        sample of the batch. The forward and reset learners pass an actor and two critics and
+        their targets (four passes), RND its target and predictor, C one."""
+        obs, act = self.env.observation_size, self.env.action_size
+        cfg = self.cfg
+        units = sum(
+            passes * (sum(getattr(cfg, section).hidden_sizes) + obs + act)
+            for section, passes in (("forward", 4), ("reset", 4), ("rnd", 2), ("disc", 1))
+        )
+        return self.n_seeds * cfg.batch_size * 4 * 3 * units
+
     def state_bytes(self) -> int:
         """Bytes the whole train state of all seeds needs (buffers, networks, targets, optimiser
         states), from its shapes alone: nothing is allocated."""

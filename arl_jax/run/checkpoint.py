@@ -170,12 +170,13 @@ def save(mngr: ocp.CheckpointManager, step: int, state, meta: dict, include_buff
     free = shutil.disk_usage(folder).free
     if need > free:
         raise DiskFull(
-            f"{folder}: no room for the checkpoint at step {step}: it needs about {need / 2**30:.2f} GiB and "
-            f"{free / 2**30:.2f} GiB are free; {_what_is_kept(mngr, step)}"
+            f"{folder}: no room for the checkpoint at step {step}: it needs about {size(need)} and "
+            f"{size(free)} are free; {_what_is_kept(mngr, step)}"
         )
     try:
-        mngr.save(step, args=ocp.args.Composite(**args), force=True)
-        mngr.wait_until_finished()
+        with _quiet():  # a failed write makes Orbax log its tracebacks; the caller says it in one line
+            mngr.save(step, args=ocp.args.Composite(**args), force=True)
+            mngr.wait_until_finished()
     except Exception as e:  # a full disk, a vanished folder: Orbax wraps the OSError in its own types
         # Orbax writes into STEP.orbax-checkpoint-tmp (older versions: ...-tmp-<time>) and renames it
         # when done: a partial one must not stay, filling the disk and waiting for --resume.
@@ -188,12 +189,20 @@ def save(mngr: ocp.CheckpointManager, step: int, state, meta: dict, include_buff
         if _is_disk_full(cause):
             raise DiskFull(
                 f"{folder}: the disk filled up while the checkpoint at step {step} was written (about "
-                f"{need / 2**30:.2f} GiB; {shutil.disk_usage(folder).free / 2**30:.2f} GiB free now); the "
-                f"partial checkpoint was removed; {kept}"
+                f"{size(need)}; {size(shutil.disk_usage(folder).free)} free now); the partial checkpoint "
+                f"was removed; {kept}"
             ) from None
         raise CheckpointError(
             f"checkpoint step {step} could not be written to {folder}: {reason}; {kept}"
         ) from None
+
+
+def size(n_bytes: float) -> str:
+    """A size in the unit that fits it: 640 KiB, 12.3 MiB, 1.50 GiB."""
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n_bytes >= scale:
+            return f"{n_bytes / scale:.3g} {unit}" if unit != "GiB" else f"{n_bytes / scale:.2f} GiB"
+    return f"{int(n_bytes)} bytes"
 
 
 def _what_is_kept(mngr: ocp.CheckpointManager, step: int) -> str:
@@ -201,7 +210,7 @@ def _what_is_kept(mngr: ocp.CheckpointManager, step: int) -> str:
     folder = Path(mngr.directory)
     earlier = [s for s in mngr.all_steps() if s < step]
     if not earlier:
-        return "no earlier checkpoint exists (the metrics so far are kept); free space and train again"
+        return "no checkpoint was saved before it, so nothing of the run is kept; free space and train again"
     return (
         f"kept: the checkpoint at step {max(earlier):,} and the metrics so far; free space, then "
         f"continue with --resume {folder.parent}"

@@ -51,25 +51,32 @@ def available_memory(device: jax.Device) -> int | None:
 
 def check_memory(trainer: Trainer, device: jax.Device, n_devices: int = 1) -> None:
     """Fail before allocating when the train state cannot fit (each of ``n_devices`` holds its
-    share): its exact size from the state's shapes (``Trainer.state_bytes``), the buffers and the
-    networks with their optimiser states each named where they are what does not fit."""
+    share): its exact size from the state's shapes (``Trainer.state_bytes``) and an estimate of the
+    batch's temporaries (``Trainer.batch_bytes``), the batch, the buffers or the networks with their
+    optimiser states named, whichever is what does not fit."""
     have = available_memory(device)
     if have is None:
         return
     budget = 0.8 * have
     state = trainer.state_bytes() / n_devices
-    if state <= budget:
+    batch = trainer.batch_bytes() / n_devices
+    free = f"{device.platform} has {have / 2**30:.1f} GiB free"
+    if state + batch > budget and batch > state:
+        raise ConfigError(
+            f"a batch of {trainer.cfg.batch_size:,} needs about {batch / 2**30:,.1f} GiB of temporaries per "
+            f"device ({trainer.n_seeds} seeds) but {free}; use a smaller batch_size or fewer seeds"
+        )
+    if state + batch <= budget:
         return
     buffers = trainer.buffer_bytes() / n_devices
     rest = state - buffers
-    free = f"{device.platform} has {have / 2**30:.1f} GiB free"
     if rest > budget:
         raise ConfigError(
             f"the networks, their targets and optimiser states need {rest / 2**30:.1f} GiB per device "
             f"({trainer.n_seeds} seeds) but {free}; use smaller hidden_sizes or fewer seeds"
         )
     capacity = trainer.derived.buffer_capacity
-    fits = int((budget - rest) / buffers * capacity)
+    fits = int((budget - rest - batch) / buffers * capacity)
     smaller = f" or --set buffer.capacity={fits}" if fits >= trainer.derived.forward_steps else ""
     raise ConfigError(
         f"replay buffers need {buffers / 2**30:.1f} GiB per device ({trainer.n_seeds} seeds x 2 buffers x "

@@ -119,6 +119,12 @@ class RunDirectory:
     def has_checkpoint(self) -> bool:
         return bool(self.checkpoint_steps())
 
+    def check_rows(self) -> None:
+        """ValueError naming the line where metrics.jsonl is damaged (a torn last line is not:
+        a resume drops it); reads only."""
+        if self.metrics.exists():
+            metrics_file.parse_rows(self.metrics, metrics_file.read_lines(self.metrics)[0])
+
     def refuse_existing_run(self) -> None:
         """A folder holding a run is refused, unless that run never trained (no checkpoint, and no
         row after step 0: a run killed before its first chunk), which is started over."""

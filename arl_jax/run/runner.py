@@ -208,6 +208,9 @@ def train(
     run_dir = RunDirectory(out_dir)
     run_dir.check_writable()
     stop = StopRequest(hard_quit)
+    if not resume and run_dir.path.is_dir():
+        run_dir.refuse_if_running()
+        run_dir.refuse_existing_run()  # before the lock: a refusal touches no file
     with stop:
         before = run_dir.create()
         if jax.process_index() == 0:  # the process that owns the folder (multi-host: its logs)
@@ -282,8 +285,6 @@ class Run:
         self.mngr = checkpoint_lib.manager(run_dir.path, cfg.checkpoint.keep)
         if resume and self.mngr.latest_step() is None:
             raise checkpoint_lib.CheckpointError(f"{run_dir.path} has no checkpoint to resume from")
-        if not resume:
-            run_dir.refuse_existing_run()
         self.labels = group_labels(trainer.groups)
         self.probe, grid = trainer.env.probe_states()
         self.meta = self._meta(device, n_devices)
