@@ -438,15 +438,7 @@ _FLOAT32_MAX = 3.4028234663852886e38
 
 def validate(cfg: Config) -> None:
     """Reject impossible values with a message naming the key."""
-    for key, value in _numbers(cfg):
-        need(math.isfinite(value), f"{key} must be a finite number, got {value}")
-        need(abs(value) <= _FLOAT32_MAX, f"{key} must fit in float32 (at most 3.4e38), got {value:g}")
-    for key, value in _counts(cfg):
-        need(value <= MAX_COUNT, f"{key} must be at most {MAX_COUNT:,} (it sizes arrays), got {value:,}")
-    need(
-        cfg.eval_episodes <= MAX_EVAL_EPISODES,
-        f"eval_episodes must be at most {MAX_EVAL_EPISODES:,}, got {cfg.eval_episodes:,}",
-    )
+    validate_bounds(cfg)
     need(-(2**63) <= cfg.seed < 2**63, f"seed must fit in 64 bits, got {cfg.seed}")
     need(cfg.seeds >= 1, f"seeds must be >= 1, got {cfg.seeds}")
     need(cfg.first_seed >= 0, f"first_seed must be >= 0, got {cfg.first_seed}")
@@ -502,6 +494,19 @@ def validate(cfg: Config) -> None:
         value = getattr(c, name)
         need(value is None or value >= 1, f"curriculum.{name} must be >= 1 or unset, got {value}")
     need(cfg.buffer.capacity >= 1, f"buffer.capacity must be >= 1, got {cfg.buffer.capacity}")
+
+
+def validate_bounds(cfg: Config) -> None:
+    """Numbers the arrays and float32 can hold (part of :func:`validate`)."""
+    for key, value in _numbers(cfg):
+        need(math.isfinite(value), f"{key} must be a finite number, got {value}")
+        need(abs(value) <= _FLOAT32_MAX, f"{key} must fit in float32 (at most 3.4e38), got {value:g}")
+    for key, value in _counts(cfg):
+        need(value <= MAX_COUNT, f"{key} must be at most {MAX_COUNT:,} (it sizes arrays), got {value:,}")
+    need(
+        cfg.eval_episodes <= MAX_EVAL_EPISODES,
+        f"eval_episodes must be at most {MAX_EVAL_EPISODES:,}, got {cfg.eval_episodes:,}",
+    )
 
 
 def validate_learners(cfg: Config) -> None:

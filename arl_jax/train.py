@@ -145,6 +145,23 @@ def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict)
     return cfg, run_dir, done
 
 
+def finished(run_dir: Path, steps: int, done: int) -> str | None:
+    """What to say where a resume has nothing to train: its newest checkpoint, intact, is at
+    ``steps``. None otherwise (a damaged newest checkpoint: the resume skips it and trains on)."""
+    if done < steps:
+        return None
+    from arl_jax.run import checkpoint as checkpoint_lib
+
+    try:
+        checkpoint_lib.read_meta(checkpoint_lib.manager(run_dir, keep=1, read_only=True), done)
+    except checkpoint_lib.CheckpointError:
+        return None
+    return (
+        f"{run_dir} has trained all its {steps:,} steps: nothing to do (--steps N, N above {done:,}, "
+        "trains it on)"
+    )
+
+
 def cpu_note(overrides: list[str], flags: dict) -> str:
     """What the paper's settings would cost on this machine (estimated before compiling anything),
     and what runs instead."""
@@ -188,15 +205,9 @@ def _main(argv: list[str] | None, as_process: bool) -> int:
     before is intact), 130 stopped by Ctrl-C, 143 by SIGTERM."""
     args = build_parser().parse_args(argv)
     flags = {
-        k: v
-        for k, v in (
-            ("env", args.env),
-            ("method", args.method),
-            ("seeds", args.seeds),
-            ("steps", args.steps),
-            ("seed", args.seed),
-        )
-        if v is not None
+        k: getattr(args, k)
+        for k in ("env", "method", "seeds", "steps", "seed")
+        if getattr(args, k) is not None
     }
     try:
         overrides = args.set + sweep_overrides(args.sweep)
@@ -208,12 +219,8 @@ def _main(argv: list[str] | None, as_process: bool) -> int:
         )
         if args.resume:
             cfg, out, done = resume_config(Path(args.resume), args.config, overrides, flags)
-            if done >= cfg.steps:
-                print(
-                    f"{out} has trained all its {cfg.steps:,} steps: nothing to do (--steps N, N above "
-                    f"{done:,}, trains it on)",
-                    file=sys.stderr,
-                )
+            if said := finished(out, cfg.steps, done):
+                print(said, file=sys.stderr)
                 return 0
         else:
             config_file = args.config

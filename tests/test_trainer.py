@@ -132,7 +132,7 @@ def test_a_state_that_cannot_fit_is_refused_naming_what_does_not_fit(monkeypatch
     monkeypatch.setattr(host, "available_memory", lambda device: 16 * 2**30)
     device = jax.devices()[0]
     # Buffers: 100 seeds x 2 x 5M transitions; the networks fit, so a smaller capacity would do.
-    trainer = Trainer(config_lib.load(None, ["seeds=100", "steps=5000000000", "chunk_steps=1000"]))
+    trainer = Trainer(config_lib.load(None, ["seeds=100", "steps=2000000000", "chunk_steps=1000"]))
     assert trainer.derived.buffer_capacity == 5_000_000
     with pytest.raises(config_lib.ConfigError, match=r"replay buffers need .*GiB.*buffer\.capacity=\d+$"):
         host.check_memory(trainer, device)

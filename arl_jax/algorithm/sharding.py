@@ -10,6 +10,7 @@ mesh then spans every host's devices, and only process 0 writes logs and checkpo
 
 from __future__ import annotations
 
+import itertools
 import os
 import socket
 import sys
@@ -145,10 +146,24 @@ def wait_for_coordinator(coordinator: str, process_id: int, timeout_s: float) ->
             time.sleep(1.0)
 
 
+_barriers = itertools.count()
+
+
+def barrier(timeout_s: int = 3600) -> None:
+    """Wait until every process gets here (a multi-host run; nothing on one process), through
+    jax.distributed's coordination service. A collective over gloo gives up after 30 s, and one
+    host may reach the next one minutes after another (its compile took longer)."""
+    if jax.process_count() > 1:
+        from jax._src import distributed  # the client behind jax.distributed; no public barrier
+
+        distributed.global_state.client.wait_at_barrier(f"arl_jax_{next(_barriers)}", timeout_s * 1000)
+
+
 def to_host(tree):
     """Every array of ``tree`` as numpy on this host, gathered across devices (and processes)."""
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
 
+        barrier()
         return multihost_utils.process_allgather(tree, tiled=True)
     return jax.device_get(tree)

@@ -30,6 +30,8 @@ import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
+from arl_jax.algorithm import sharding
+
 BUFFER_FIELDS = ("forward_buffer", "reset_buffer")
 FAILED_READ_SETTLE_S = 0.5
 
@@ -147,6 +149,7 @@ def manager(run_dir: str | Path, keep: int, read_only: bool = False) -> ocp.Chec
     options = ocp.CheckpointManagerOptions(
         max_to_keep=keep, create=not read_only, enable_async_checkpointing=False, read_only=read_only
     )
+    sharding.barrier()  # Orbax syncs the processes over gloo here: all arrive first
     return ocp.CheckpointManager(Path(run_dir).resolve() / "checkpoints", options=options)
 
 
@@ -173,6 +176,7 @@ def save(mngr: ocp.CheckpointManager, step: int, state, meta: dict, include_buff
             f"{folder}: no room for the checkpoint at step {step}: it needs about {size(need)} and "
             f"{size(free)} are free; {_what_is_kept(mngr, step)}"
         )
+    sharding.barrier()
     try:
         with _quiet():  # a failed write makes Orbax log its tracebacks; the caller says it in one line
             mngr.save(step, args=ocp.args.Composite(**args), force=True)
@@ -326,6 +330,7 @@ def restore_newest_intact(
     """The newest checkpoint that reads back whole: its step, state and meta. Corrupt newer ones are
     passed over, each reported through ``on_skip``; buffers are restored where ``with_buffers`` and
     the checkpoint holds them. CheckpointError if there is none, or one does not fit the template."""
+    sharding.barrier()
     steps = sorted(mngr.all_steps(), reverse=True)
     if not steps:
         raise CheckpointError(f"{mngr.directory} has no checkpoint")

@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
+from tqdm.std import EMA
 
 from arl_jax.algorithm import sharding
 from arl_jax.algorithm.curriculum import group_labels
@@ -39,6 +40,11 @@ class Stopped(KeyboardInterrupt):
     def __init__(self, signum: int = signal.SIGINT):
         super().__init__(signum)
         self.signum = signum
+
+
+def _say(message: str, file=None) -> None:
+    """A line on stderr that a progress bar drawn there does not run into (the bar is redrawn below)."""
+    tqdm.write(message, file=sys.stderr)
 
 
 class StopRequest:
@@ -68,20 +74,18 @@ class StopRequest:
         name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
         if self.saving:
             self.requested = True
-            print(
-                f"{name}: a checkpoint is being written; the run stops once it is complete", file=sys.stderr
-            )
+            _say(f"{name}: a checkpoint is being written; the run stops once it is complete", file=sys.stderr)
             return
         if self.requested:
-            print(f"{name} again: quitting now; the newest checkpoint is {self.last_saved}", file=sys.stderr)
+            _say(f"{name} again: quitting now; the newest checkpoint is {self.last_saved}", file=sys.stderr)
             self.quit()
         self.requested, self.signum = True, signum
         if not self.training and self.hard_quit:
             # Nothing to save yet, and a compile would hold a flag unread for minutes: stop now.
-            print(f"{name}: stopped before training started (nothing to save)", file=sys.stderr)
+            _say(f"{name}: stopped before training started (nothing to save)", file=sys.stderr)
             self.quit(signum)
         if not self.training:
-            print(
+            _say(
                 f"{name}: stopping before training starts (nothing to save) once the work in flight "
                 "returns; Ctrl-C again quits at once",
                 file=sys.stderr,
@@ -93,7 +97,7 @@ class StopRequest:
             left = "under a second"
         else:
             left = f"about {self.chunk_seconds:.0f} s"
-        print(
+        _say(
             f"{name}: stopping after the chunk in flight ({left}); then a checkpoint is saved and the "
             "step evaluated. Ctrl-C again quits at once",
             file=sys.stderr,
@@ -130,8 +134,12 @@ def wait_for(tree) -> None:
 def restart_rate(bar: tqdm, step: int) -> None:
     """Measure the bar's rate and ETA from now on: the steps so far include the first chunk's
     compile (a minute at the paper's sizes), which made the first ETA hours too long."""
-    bar.reset(total=bar.total)  # also clears the smoothed rate
+    # tqdm's reset() less its redraw at 0, so the count never runs backwards on screen.
     bar.n = bar.last_print_n = bar.initial = step
+    if bar.disable:
+        return
+    bar.last_print_t = bar.start_t = bar._time()
+    bar._ema_dn, bar._ema_dt, bar._ema_miniters = (EMA(bar.smoothing) for _ in range(3))
     bar.refresh()
 
 
@@ -208,7 +216,7 @@ def train(
     run_dir = RunDirectory(out_dir)
     run_dir.check_writable()
     stop = StopRequest(hard_quit)
-    if not resume and run_dir.path.is_dir():
+    if not resume and run_dir.path.is_dir() and jax.process_index() == 0:  # the folder's owner
         run_dir.refuse_if_running()
         run_dir.refuse_existing_run()  # before the lock: a refusal touches no file
     with stop:
