@@ -54,20 +54,20 @@ CURVES = [
 # (key, title): means since the last log row, so each point is the behaviour between two rows
 # (eval/ keys: measured at the row's step).
 DIAGNOSTICS = [
-    ("forward/q", "forward Q"),
-    ("forward/entropy", "forward policy entropy"),
-    ("eval/forward_q_bias", "forward critic bias (Q - Monte-Carlo return)"),
-    ("reset/q", "reset Q"),
-    ("reset/entropy", "reset policy entropy"),
-    ("reset/reward", "reset reward (RND bonus)"),
-    ("curriculum/disc_prob", "C(s, a) where a reset phase ends"),
-    ("curriculum/trial_success", "share of trials that succeed"),
-    ("curriculum/reset_length", "reset phase length (steps)"),
-    ("curriculum/forward_in_goal", "share of new forward transitions in the goal"),
-    ("curriculum/start_distance", "trial starts' distance from the goal"),
-    ("curriculum/trial_start_prob", "C where the trials that ended began"),
-    ("curriculum/calibration_gap", "C at a trial's start minus its outcome"),
-    ("forward/target_clipped", "forward TD targets clipped (forward.clip_target)"),
+    ("forward/q", "forward Q", "Q(s, a), mean over the batch"),
+    ("forward/entropy", "forward policy entropy", "nats"),
+    ("eval/forward_q_bias", "forward critic bias (Q - Monte-Carlo return)", "return units"),
+    ("reset/q", "reset Q", "Q(s, a), mean over the batch"),
+    ("reset/entropy", "reset policy entropy", "nats"),
+    ("reset/reward", "reset reward (RND bonus)", "reward per step"),
+    ("curriculum/disc_prob", "C(s, a) where a reset phase ends", "probability"),
+    ("curriculum/trial_success", "share of trials that succeed", "fraction"),
+    ("curriculum/reset_length", "reset phase length (steps)", "env steps"),
+    ("curriculum/forward_in_goal", "share of new forward transitions in the goal", "fraction"),
+    ("curriculum/start_distance", "trial starts' distance from the goal", "env's goal_distance unit"),
+    ("curriculum/trial_start_prob", "C where the trials that ended began", "probability"),
+    ("curriculum/calibration_gap", "C at a trial's start minus its outcome", "probability"),
+    ("forward/target_clipped", "forward TD targets clipped (forward.clip_target)", "fraction"),
 ]
 
 
@@ -167,7 +167,7 @@ def plot_curves(runs, path: Path) -> None:
 
 
 def plot_diagnostics(runs, path: Path) -> None:
-    fig, _ = _plot_panels(runs, [(key, title, "") for key, title in DIAGNOSTICS], columns=4)
+    fig, _ = _plot_panels(runs, DIAGNOSTICS, columns=4)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -175,6 +175,8 @@ def plot_diagnostics(runs, path: Path) -> None:
 def _plot_panels(runs, panels: list[tuple[str, str, str]], columns: int) -> tuple:
     """One panel per (metric, title, y label), one line per label: mean and std over seeds."""
     data = series(runs, [key for key, _, _ in panels])
+    # A metric no run logged (the reset learner's, in a run of episodic methods) gets no panel.
+    panels = [p for p in panels if any(metrics[p[0]] for metrics in data.values())] or panels[:1]
     envs = sorted({meta["config"]["env"] for meta, _ in runs})
     seeds = sorted({meta["config"]["seeds"] for meta, _ in runs})
     rows = -(-len(panels) // columns)
@@ -194,7 +196,8 @@ def _plot_panels(runs, panels: list[tuple[str, str, str]], columns: int) -> tupl
             ax.grid(alpha=0.3)
     for ax in axes[len(panels) :]:
         ax.set_visible(False)  # the last row's spare panels
-    axes[0].legend(loc="best", fontsize=8)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(loc="best", fontsize=8)
     fig.suptitle(f"{', '.join(envs)}: mean and std over {'/'.join(map(str, seeds))} seeds")
     fig.tight_layout(rect=(0, 0, 1, 0.97))  # room for the title above the top row
     return fig, axes
@@ -321,9 +324,9 @@ def spread_steps(steps, points: int) -> list[int]:
 def diagnostics_table(runs, points: int = 6) -> str:
     """Per label, the mean over seeds of SR, MR and the diagnostics at ``points`` evenly spaced
     log steps (the first and the last among them)."""
-    keys = ["eval/success_rate", "curriculum/manual_resets"] + [key for key, _ in DIAGNOSTICS]
+    keys = ["eval/success_rate", "curriculum/manual_resets"] + [key for key, *_ in DIAGNOSTICS]
     data = series(runs, keys)
-    header = "| step | SR | MR | " + " | ".join(title for _, title in DIAGNOSTICS) + " |"
+    header = "| step | SR | MR | " + " | ".join(title for _, title, _ in DIAGNOSTICS) + " |"
     out = []
     for label, metrics in sorted(data.items()):
         picked = spread_steps(set().union(*(metrics[k] for k in keys)), points)

@@ -70,7 +70,7 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
     # The diagnostics read each learner's metrics where it learned: the labels whose reset phases ran
     # (without a band they run T_reset steps) have reset Q values.
     runs = [plot.load_run(swept_run)]
-    data = plot.series(runs, [key for key, _ in plot.DIAGNOSTICS])
+    data = plot.series(runs, [key for key, *_ in plot.DIAGNOSTICS])
     assert set(data) == {"ours [none]", "ours [0.3/0.7]", "r3l"}
     assert data["ours [none]"]["reset/q"] and data["r3l"]["reset/q"]
     diagnostics = (tmp_path / "diagnostics.md").read_text()
@@ -200,3 +200,21 @@ def test_plot_keeps_runs_of_different_envs_apart_and_refuses_bad_inputs_in_one_l
     assert plot.main([str(tmp_path / "a")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "config.json is damaged" in err[0], err
+
+
+def test_the_diagnostics_figure_leaves_out_what_no_run_logged_and_labels_every_axis(tmp_path):
+    """OracleRL has no reset phase: its runs log no reset Q or entropy, so those panels are left
+    out rather than drawn empty; every panel drawn names its y axis; no legend warning."""
+    import warnings
+
+    meta = {"config": {"env": "maze2d_1way", "seeds": 1, "method": "oracle_rl", "sweep_method": []}}
+    rows = [
+        {"step": s, "seed": 0, "method": "oracle_rl", "forward/q": 1.0 + s, "forward/entropy": 0.5}
+        for s in (0, 100, 200)
+    ]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig, axes = plot._plot_panels([(meta, rows)], plot.DIAGNOSTICS, columns=4)
+    drawn = [ax for ax in axes if ax.get_visible()]
+    assert [ax.get_title() for ax in drawn] == ["forward Q", "forward policy entropy"]
+    assert all(ax.get_ylabel() for ax in drawn)

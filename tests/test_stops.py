@@ -86,10 +86,15 @@ def test_unwritable_plot_and_heatmap_paths_name_the_real_cause(tmp_path, capsys)
 def test_the_progress_rate_leaves_out_the_first_chunk():
     from tqdm import tqdm
 
-    bar = tqdm(total=1000, disable=False, file=open(os.devnull, "w"))
+    import io
+
+    screen = io.StringIO()
+    bar = tqdm(total=1000, disable=False, file=screen)
     time.sleep(0.5)  # the first chunk: its compile
     bar.update(10)
+    drawn = len(screen.getvalue())
     runner.restart_rate(bar, 10)
+    assert " 0/1000" not in screen.getvalue()[drawn:]  # the count never runs backwards on screen
     for _ in range(5):
         time.sleep(0.02)
         bar.update(10)
