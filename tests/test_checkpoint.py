@@ -42,6 +42,7 @@ def test_round_trip_with_and_without_buffers(tmp_path):
     assert checkpoint_lib.read_meta(mngr, 200)["buffers"] is False
 
 
+@pytest.mark.heavy  # the slowest of the default checks: the README's test command runs it after the rest
 @pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # imageio's ffmpeg child process
 def test_stop_saves_and_resume_continues_exactly(tmp_path, monkeypatch, capsys):
     full, part = tmp_path / "full", tmp_path / "part"

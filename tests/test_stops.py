@@ -110,6 +110,7 @@ def _start(run):  # a run too long to end before it is stopped
     return subprocess.Popen(argv, env=env, stderr=subprocess.PIPE, text=True)
 
 
+@pytest.mark.heavy  # the slowest of the default checks: the README's test command runs it after the rest
 @pytest.mark.parametrize("signals", [1, 2], ids=["one signal", "a second one"])
 def test_signals_while_it_compiles_never_crash_or_lie(tmp_path, signals):
     """Three runs, sent Ctrl-C 0, 1 and 2 s after its run directory appears (tracing and compiling),

@@ -159,6 +159,7 @@ def both_roles_updated(cfg) -> Trainer:
     return trainer
 
 
+@pytest.mark.heavy  # the slowest of the default checks: the README's test command runs it after the rest
 def test_role_slots_and_an_unrolled_loop_equal_the_plain_step():
     # A band the untrained C (about 0.5) misses: the reset role acts too within these 100 steps.
     # A short warm-up, so that both roles' buffers fill a batch and both roles learn.
