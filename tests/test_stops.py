@@ -84,9 +84,9 @@ def test_unwritable_plot_and_heatmap_paths_name_the_real_cause(tmp_path, capsys)
 
 
 def test_the_progress_rate_leaves_out_the_first_chunk():
-    from tqdm import tqdm
-
     import io
+
+    from tqdm import tqdm
 
     screen = io.StringIO()
     bar = tqdm(total=1000, disable=False, file=screen)
