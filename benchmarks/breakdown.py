@@ -5,16 +5,13 @@ timed after a warm-up call, so its milliseconds per step compare directly with t
 (``throughput.py``). The parts: one SAC update (the acting role's), the discriminator and RND
 updates, the env step, sampling two batches and writing both buffers. What is left of the full
 step beyond their sum is the phase logic, the actions, the role slots' trade and fusion effects.
-Then four layouts of the role choice around the SAC update: the trainer's role slots
+Then the role slots around the SAC update as the trainer lays them out
 (``sac_update_swap_when_switched``, :class:`RoleSlots`: acting and idle slots swapped only on the
 steps where some seed's role changed, a loop that, vmapped, runs once or not at all over the whole
-batch, so that the other steps copy nothing) and the three it was chosen over on the card
-(benchmarks/RESULTS.md): choosing the acting learner per seed and writing it back (``jnp.where``
-over both roles, the trainer's layout until 2026-12-22), a stacked role axis (gather the acting
-learner, write back only its slice) and the same slots swapped by a select on every step. How
-often a role changes is set by ``--switch-every``: the default, 470 steps, is half a cycle of ours
-on maze2d_1way at the paper's settings (500-step trials, reset phases of 440 steps a trial on
-average after 200k steps, results/h200_2026-12-21_table2/t2_1way).
+batch, so that the other steps copy nothing; the layouts it was chosen over:
+benchmarks/RESULTS.md). How often a role changes is set by ``--switch-every``: the default, 470
+steps, is half a cycle of ours on maze2d_1way at the paper's settings (500-step trials, reset
+phases of 440 steps a trial on average after 200k steps, results/h200_2026-12-21_table2/t2_1way).
 
     python benchmarks/breakdown.py --env maze2d_1way --seeds 10
 
@@ -38,7 +35,6 @@ from arl_jax.algorithm import buffer as buffer_lib
 from arl_jax.algorithm.trainer import RoleSlots, Trainer
 from arl_jax.learners.sac import Transition
 from arl_jax.run.host import compile_and_time, median, versions
-from arl_jax.trees import select_tree
 
 
 def _time(fn, carry, chunk: int, repeats: int) -> dict:
@@ -113,44 +109,11 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
         tr = Transition(obs, jnp.zeros(env.action_size), jnp.float32(0), obs, jnp.float32(0))
         return tuple(buffer_lib.add(x, tr, jnp.int32(0), jnp.bool_(True)) for x in bufs), key
 
-    def select_and_update(c):
-        forward, reset, key = c
-        pick, k_batch, k_update, key = jax.random.split(key, 4)
-        is_forward = jax.random.bernoulli(pick)
-        new, _ = trainer.forward_sac.update(
-            select_tree(is_forward, forward, reset), batch_of(k_batch), k_update
-        )
-        return select_tree(is_forward, new, forward), select_tree(~is_forward, new, reset), key
-
-    def stacked_update(c):
-        agents, key = c
-        pick, k_batch, k_update, key = jax.random.split(key, 4)
-        role = jax.random.bernoulli(pick).astype(jnp.int32)
-        acting = jax.tree.map(lambda x: x[role], agents)
-        new, _ = trainer.forward_sac.update(acting, batch_of(k_batch), k_update)
-        return jax.tree.map(lambda x, v: x.at[role].set(v), agents, new), key
-
-    def swapped_update(c):
-        acting, idle, was_forward, key = c
-        pick, k_batch, k_update, key = jax.random.split(key, 4)
-        is_forward = next_role(was_forward, pick, switch_every)
-        # The acting role's learner kept in one slot, swapped with the idle one when the role changes.
-        switch = is_forward != was_forward
-        acting, idle = select_tree(switch, idle, acting), select_tree(switch, acting, idle)
-        new, _ = trainer.forward_sac.update(acting, batch_of(k_batch), k_update)
-        return new, idle, is_forward, key
-
     key = state.key
-    stacked = jax.tree.map(lambda r, f: jnp.stack([r, f]), state.reset, state.forward)
     v = jax.vmap
     alternatives = {
-        # The trainer's layout until 2026-12-22: the acting learner picked and written back.
-        "sac_update_select_role": (v(select_and_update), (state.forward, state.reset, key)),
-        # A role axis instead: gather the acting learner, scatter back only its slice.
-        "sac_update_stacked_role": (v(stacked_update), (stacked, key)),
-        # Acting and idle slots, swapped when a seed's role changes.
-        "sac_update_swap_roles": (v(swapped_update), (state.forward, state.reset, jnp.bool_(True), key)),
-        # The trainer's: the same slots, swapped only on the steps where some seed's role changed.
+        # The trainer's layout: acting and idle slots, swapped only on the steps where some seed's
+        # role changed (the three it was chosen over on the card: benchmarks/RESULTS.md, session 25).
         "sac_update_swap_when_switched": (
             swap_when_switched(trainer, switch_every),
             (RoleSlots(state.forward, state.reset, jnp.bool_(True)), key),

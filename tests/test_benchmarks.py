@@ -38,20 +38,14 @@ def test_throughput_rows_and_the_scaling_plot(tmp_path, capsys):
 
 
 @pytest.mark.slow  # scripts of benchmarks/, not the library; about 40 s each on two cores
-def test_breakdown_times_every_part_and_every_role_layout(capsys):
+def test_breakdown_times_every_part_and_the_role_slots(capsys):
     import breakdown
 
     argv = ["--config", "tiny", "--seeds", "2", "--chunk", "4", "--repeats", "1", "--capacity", "256"]
     assert breakdown.main(argv) == 0
     out = capsys.readouterr().out
     rows = {r["part"]: r for r in (json.loads(line) for line in out.splitlines() if line.startswith("{"))}
-    layouts = {
-        "sac_update_select_role",
-        "sac_update_stacked_role",
-        "sac_update_swap_roles",
-        "sac_update_swap_when_switched",
-    }
-    assert {"sac_update", "env_step", "full_step", *layouts} <= set(rows)
+    assert {"sac_update", "env_step", "full_step", "sac_update_swap_when_switched"} <= set(rows)
     assert all(r["step_ms"] > 0 and r["seeds"] == 2 for r in rows.values())
     assert "rest (logic, fusion)" in out
 

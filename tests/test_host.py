@@ -18,7 +18,8 @@ def test_a_loop_body_counts_once_per_trip():
     few, many = kernel_launches(_compiled(3)), kernel_launches(_compiled(30))
     per_trip = (many - few) / 27
     assert per_trip >= 2 and per_trip == int(per_trip)  # at least the matmul and the sort
-    assert few - 3 * per_trip >= 0  # what runs outside the loop, once
+    # What runs outside the loop counts once: ten trips are three plus seven of the body.
+    assert kernel_launches(_compiled(10)) == few + 7 * per_trip
 
 
 def test_kinds_add_up_to_the_launches_and_name_what_launches_them():
@@ -51,9 +52,10 @@ def test_scopes_name_the_stage_that_launched_each_kernel():
         jax.config.update("jax_enable_compilation_cache", cached)
     scopes = kernels_by_scope(hlo, {"first", "second"})
     assert sum(scopes.values()) == kernel_launches(hlo)
-    # How a CPU backend fuses the matmul and the sort differs by machine (XLA's CPU codegen); on
-    # every one each of the 30 trips launches its kernels under these scopes.
-    assert scopes["first"] + scopes["second"] >= 30
+    # How a CPU backend fuses the sine into the matmul differs by machine (XLA's CPU codegen); on
+    # every one each of the 30 trips launches the matmul under the first scope and the sort (never
+    # fused) under the second.
+    assert scopes["first"] >= 30 and scopes["second"] >= 30
 
 
 def test_the_step_names_its_stages_and_updates():

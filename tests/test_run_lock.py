@@ -85,7 +85,7 @@ def test_a_run_killed_with_sigkill_can_be_resumed_at_once(tmp_path, capsys):
     # The lock died with the process: a resume is accepted (its config check passes and the lock
     # is free to take; the resume itself is tests/test_checkpoint.py's).
     assert RunDirectory(run).running_holder() is None
-    cfg, _ = train.resume_config(run, None, [], {})
+    cfg, _, _ = train.resume_config(run, None, [], {})
     assert cfg.steps == 400
     directory = RunDirectory(run)
     directory.lock()

@@ -256,3 +256,31 @@ def test_a_ctrl_c_in_the_first_seconds_stops_at_once_in_one_line(tmp_path, delay
     assert proc.returncode == 130, err[-2000:]
     assert len(lines) == 1 and "Ctrl-C: stopped before" in lines[0], err[-2000:]
     assert not run.exists()
+
+
+def test_a_ctrl_c_while_a_resume_compiles_leaves_the_run_as_it_was(tmp_path):
+    """A resume rewrites the config, drops rows and opens new event files before its compile; a
+    stop before it trains puts every file back as it was, in one line and exit 130."""
+    run = tmp_path / "run"
+    assert train.main([*TINY, "--out", str(run)]) == 0
+
+    def contents():
+        return {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+
+    before = contents()
+    argv = [sys.executable, "-m", "arl_jax.train", "--resume", str(run), "--steps", "800", "--no-progress"]
+    env = {
+        **os.environ,
+        "JAX_COMPILATION_CACHE_DIR": os.path.join(tempfile.gettempdir(), "arl_jax_stops_cache"),
+    }
+    proc = subprocess.Popen(argv, env=env, stderr=subprocess.PIPE, text=True)
+    said = []
+    while not any("resuming from the checkpoint at step 400" in line for line in said):
+        line = proc.stderr.readline()
+        assert line, said  # the process ended before it said where it resumes
+        said.append(line)
+    proc.send_signal(signal.SIGINT)  # its state restored, its chunk not yet compiled
+    _, rest = proc.communicate(timeout=120)
+    assert proc.returncode == 130, rest[-2000:]
+    assert "stopped before training started (nothing to save)" in rest and "checkpoint saved" not in rest
+    assert contents() == before

@@ -204,11 +204,11 @@ def test_auto_compute_dtype_is_bfloat16_on_a_gpu_only_and_a_run_records_the_one_
 
 
 @pytest.mark.slow  # about 60 s on two cores
-def test_bfloat16_compute_keeps_float32_state_that_keeps_float32_state():
+def test_bfloat16_compute_keeps_the_state_in_float32():
     with pytest.raises(config_lib.ConfigError, match="compute_dtype must be one of auto, float32, bfloat16"):
-        config_lib.load("tiny", ["compute_dtype=float16"])
-    full = Trainer(config_lib.load("tiny", ["warmup_steps=20", "compute_dtype=float32"]))
-    half = Trainer(config_lib.load("tiny", ["warmup_steps=20", "compute_dtype=bfloat16"]))
+        config_lib.load("tiny", ["speed.compute_dtype=float16"])
+    full = Trainer(config_lib.load("tiny", ["warmup_steps=20", "speed.compute_dtype=float32"]))
+    half = Trainer(config_lib.load("tiny", ["warmup_steps=20", "speed.compute_dtype=bfloat16"]))
     init = full.init_all()
     a, _ = jax.jit(jax.vmap(full.chunk))(init)
     b, _ = jax.jit(jax.vmap(half.chunk))(init)

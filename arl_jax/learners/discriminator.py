@@ -54,19 +54,11 @@ class Discriminator:
         action = self._action(action)
 
         def loss_fn(params):
-            return self.loss_of_logits(self.net.apply(params, obs, action), label, weight)
+            logits = self.net.apply(params, obs, action)
+            total = jnp.maximum(jnp.sum(weight), 1.0)
+            return jnp.sum(weight * optax.sigmoid_binary_cross_entropy(logits, label)) / total, logits
 
         (loss, logits), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
-        return self.apply_grads(state, grads, loss, logits, label, weight)
-
-    @staticmethod
-    def loss_of_logits(logits: jax.Array, label: jax.Array, weight: jax.Array):
-        """The weighted mean BCE of ``logits`` and the logits."""
-        total = jnp.maximum(jnp.sum(weight), 1.0)
-        return jnp.sum(weight * optax.sigmoid_binary_cross_entropy(logits, label)) / total, logits
-
-    @step_scope("disc_update")
-    def apply_grads(self, state: DiscriminatorState, grads, loss, logits, label, weight):
         updates, opt_state = self.optimizer.update(grads, state.opt_state)
         params = optax.apply_updates(state.params, updates)
         total = jnp.maximum(jnp.sum(weight), 1.0)

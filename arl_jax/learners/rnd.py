@@ -97,15 +97,6 @@ class RND:
             return jnp.mean(self._error(params, state.target_params, obs))
 
         loss, grads = jax.value_and_grad(loss_fn)(state.predictor_params)
-        return self.apply_grads(state, grads, loss)
-
-    @staticmethod
-    def loss_of_prediction(prediction: jax.Array, target: jax.Array) -> jax.Array:
-        """The predictor's loss: the batch's mean squared error to the target's embedding."""
-        return jnp.mean(_squared_error(prediction, target))
-
-    @step_scope("rnd_update")
-    def apply_grads(self, state: RNDState, grads, loss):
         updates, opt_state = self.optimizer.update(grads, state.opt_state)
         params = optax.apply_updates(state.predictor_params, updates)
         return state.replace(predictor_params=params, opt_state=opt_state), {"loss": loss}

@@ -117,60 +117,38 @@ class SAC:
     def td_target(self, state: SACState, batch: Transition, key: jax.Array, hyper: SACHyper) -> jax.Array:
         """The critics' regression target ``[B]``: r + gamma (1 - terminal) (min Q_target(s', a') -
         alpha log pi(a'|s')), a' ~ pi(.|s') drawn with ``key``, clipped to ``hyper.target_max``."""
-        return self.td_target_and_clipped(state, batch, key, hyper)[0]
+        return self._td_target_and_clipped(state, batch, key, hyper)[0]
 
-    def td_target_and_clipped(self, state: SACState, batch: Transition, key: jax.Array, hp: SACHyper):
+    def _td_target_and_clipped(self, state: SACState, batch: Transition, key: jax.Array, hp: SACHyper):
         """``td_target`` and where its clip applied ``[B]``."""
-        next_action, next_logp = self.next_action(state, batch, key)
-        next_qs = self.critic.apply(state.target_critic_params, batch.next_obs, next_action)
-        return self.backup(batch, next_qs, next_logp, hp)
-
-    def next_action(self, state: SACState, batch: Transition, key: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """a' ~ pi(.|s') for the TD target, and log pi(a'|s')."""
         mean, log_std = self.actor.apply(state.actor_params, batch.next_obs)
-        return sample_tanh_gaussian(mean, log_std, key)
-
-    @staticmethod
-    def backup(batch: Transition, next_qs: jax.Array, next_logp: jax.Array, hp: SACHyper):
-        """The TD target from the target critics' values ``[2, B]`` at (s', a'), and where its clip
-        applied."""
+        next_action, next_logp = sample_tanh_gaussian(mean, log_std, key)
+        next_qs = self.critic.apply(state.target_critic_params, batch.next_obs, next_action)
         next_q = jnp.min(next_qs, axis=0) - hp.entropy_backup * hp.alpha * next_logp
         target = batch.reward + hp.discount * (1.0 - batch.terminal) * next_q
         clipped = target > hp.target_max
         return jax.lax.stop_gradient(jnp.minimum(target, hp.target_max)), clipped
 
     def update(self, state: SACState, batch: Transition, key: jax.Array, hyper: SACHyper | None = None):
-        """One gradient step of critics then actor, then the Polyak target update, with ``hyper``
-        (default: this learner's config)."""
+        """One gradient step of critics then actor (against the new critics), then the Polyak target
+        update, with ``hyper`` (default: this learner's config)."""
         hp = self.hyper() if hyper is None else hyper
-
         key_next, key_pi = jax.random.split(key)
-        with step_scope("critic"):
-            target, clipped = self.td_target_and_clipped(state, batch, key_next, hp)
-            (critic_loss, q), critic_grads = jax.value_and_grad(self.critic_loss, has_aux=True)(
-                state.critic_params, batch, target
-            )
-        return self.apply_critic_grads(state, batch, key_pi, hp, critic_grads, critic_loss, q, clipped)
-
-    def critic_loss(self, params, batch: Transition, target: jax.Array):
-        """The twin critics' mean squared TD error against ``target``, and their values ``[2, B]``."""
-        return self.critic_loss_of_q(self.critic.apply(params, batch.obs, batch.action), target)
-
-    @staticmethod
-    def critic_loss_of_q(q: jax.Array, target: jax.Array):
-        return 0.5 * jnp.mean(jnp.sum((q - target) ** 2, axis=0)), q
-
-    def apply_critic_grads(
-        self, state: SACState, batch, key_pi, hp: SACHyper, critic_grads, critic_loss, q, clipped
-    ):
-        """The rest of an update once the critics' gradients are known: their step, the actor's
-        step against the new critics, the Polyak target update."""
 
         def step(params, grads, opt_state):
             direction, opt_state = self.optimizer.update(grads, opt_state)
             return jax.tree.map(lambda p, d: p - hp.learning_rate * d, params, direction), opt_state
 
         with step_scope("critic"):
+            target, clipped = self._td_target_and_clipped(state, batch, key_next, hp)
+
+            def critic_loss_fn(params):
+                q = self.critic.apply(params, batch.obs, batch.action)
+                return 0.5 * jnp.mean(jnp.sum((q - target) ** 2, axis=0)), q
+
+            (critic_loss, q), critic_grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(
+                state.critic_params
+            )
             critic_params, critic_opt_state = step(state.critic_params, critic_grads, state.critic_opt_state)
 
         with step_scope("actor"):

@@ -110,6 +110,16 @@ class RunDirectory:
             if entry.name not in existing:
                 shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
 
+    def snapshot(self) -> dict[str, bytes]:
+        """The files a resume rewrites before it trains (its config, rows and lock), for
+        :meth:`restore`: a resume stopped before training leaves the folder as it was."""
+        names = ("config.json", "metrics.jsonl", self.LOCK)
+        return {n: (self.path / n).read_bytes() for n in names if (self.path / n).is_file()}
+
+    def restore(self, files: dict[str, bytes]) -> None:
+        for name, content in files.items():
+            (self.path / name).write_bytes(content)
+
     def checkpoint_steps(self) -> list[int]:
         """The steps of the folder's complete checkpoints (Orbax's step folders; a partial or set-aside
         one has another name)."""

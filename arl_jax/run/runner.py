@@ -220,14 +220,17 @@ def train(
         run_dir.refuse_if_running()
         run_dir.refuse_existing_run()  # before the lock: a refusal touches no file
     with stop:
+        files = run_dir.snapshot() if resume and jax.process_index() == 0 else {}
         before = run_dir.create()
         if jax.process_index() == 0:  # the process that owns the folder (multi-host: its logs)
             run_dir.lock()
 
         def discard_unsaved() -> bool:
-            if resume or run_dir.has_checkpoint():
+            """Undo a run that never trained: a new run's folder removed, a resume's put back."""
+            if stop.training if resume else run_dir.has_checkpoint():
                 return False
             run_dir.remove_new(before)
+            run_dir.restore(files)
             return True
 
         stop.before_quit = discard_unsaved
@@ -236,7 +239,8 @@ def train(
             Run(cfg, trainer, run_dir, resume, stop).loop(progress)
         except BaseException as e:
             if discard_unsaved() and isinstance(e, Stopped):
-                print(f"nothing was saved; removed what the run made in {run_dir.path}", file=sys.stderr)
+                undone = "left it as it was" if resume else "removed what the run made"
+                print(f"nothing was saved; {undone} in {run_dir.path}", file=sys.stderr)
             raise
         finally:
             run_dir.unlock()
