@@ -146,15 +146,14 @@ def resume_config(run_dir: Path, config_file, overrides: list[str], flags: dict)
 
 
 def finished(run_dir: Path, steps: int, done: int) -> str | None:
-    """What to say where a resume has nothing to train: its newest checkpoint, intact, is at
-    ``steps``. None otherwise (a damaged newest checkpoint: the resume skips it and trains on)."""
+    """What to say where a resume has nothing to train: its newest checkpoint, intact as far as its
+    metadata tells, is at ``steps``. None otherwise (a damaged newest checkpoint: the resume skips
+    it and trains on)."""
     if done < steps:
         return None
     from arl_jax.run import checkpoint as checkpoint_lib
 
-    try:
-        checkpoint_lib.read_meta(checkpoint_lib.manager(run_dir, keep=1, read_only=True), done)
-    except checkpoint_lib.CheckpointError:
+    if not checkpoint_lib.looks_intact(checkpoint_lib.manager(run_dir, keep=1, read_only=True), done):
         return None
     return (
         f"{run_dir} has trained all its {steps:,} steps: nothing to do (--steps N, N above {done:,}, "

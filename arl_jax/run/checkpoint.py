@@ -244,6 +244,16 @@ def read_meta(mngr: ocp.CheckpointManager, step: int) -> dict:
         ) from None
 
 
+def looks_intact(mngr: ocp.CheckpointManager, step: int) -> bool:
+    """Whether ``step``'s meta and its state's array metadata read back (the arrays themselves are
+    read only by a restore)."""
+    try:
+        read_meta(mngr, step)
+    except CheckpointError:
+        return False
+    return _saved_shapes(mngr, step, "state") is not None
+
+
 def _saved_shapes(mngr: ocp.CheckpointManager, step: int, item: str) -> dict[str, tuple] | None:
     """Path -> shape of the arrays saved in one item, from Orbax's metadata; None if unreadable."""
     try:
