@@ -189,8 +189,11 @@ def test_a_save_that_cannot_fit_in_host_memory_fails_clearly(tmp_path, monkeypat
         checkpoint_lib.save(checkpoint_lib.manager(tmp_path, 1), 0, state, {}, include_buffers=True)
 
 
-def test_a_full_disk_during_a_save_is_one_line_and_keeps_the_last_checkpoint(tmp_path, monkeypatch, capsys):
+def test_a_full_disk_during_a_save_is_one_line_and_keeps_the_last_checkpoint(
+    tmp_path, monkeypatch, capfd, caplog
+):
     import errno
+    import logging
 
     import orbax.checkpoint as ocp
 
@@ -202,14 +205,17 @@ def test_a_full_disk_during_a_save_is_one_line_and_keeps_the_last_checkpoint(tmp
             (
                 Path(self.directory) / f"{step}.orbax-checkpoint-tmp"
             ).mkdir()  # what Orbax had begun (its real name)
+            # What Orbax logs of a failed write before it raises: none of it reaches the user.
+            logging.getLogger("absl").error("Traceback (most recent call last): RESOURCE_EXHAUSTED")
             raise OSError(errno.ENOSPC, "No space left on device")
         return original(self, step, *args, **kwargs)
 
     monkeypatch.setattr(ocp.CheckpointManager, "save", save_then_fill_the_disk)
     run = tmp_path / "run"
     assert train.main([*TINY, "--out", str(run)]) == train.DISK_FULL
-    err = capsys.readouterr().err
+    err = capfd.readouterr().err
     assert err.count("\n") == 1 and "the disk filled up while the checkpoint at step 400 was written" in err
+    assert not [r for r in caplog.records if r.name == "absl"]  # Orbax's own report, silenced
     assert (
         "kept: the checkpoint at step 200 and the metrics so far; free space, then continue "
         f"with --resume {run}" in err

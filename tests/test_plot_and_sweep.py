@@ -218,3 +218,22 @@ def test_the_diagnostics_figure_leaves_out_what_no_run_logged_and_labels_every_a
     drawn = [ax for ax in axes if ax.get_visible()]
     assert [ax.get_title() for ax in drawn] == ["forward Q", "forward policy entropy"]
     assert all(ax.get_ylabel() for ax in drawn)
+
+
+def test_a_run_named_twice_is_plotted_once(swept_run, tmp_path):
+    """plot A A (or A and a path to A spelled otherwise) counts A's rows once."""
+    twice = tmp_path / "twice"
+    assert (
+        plot.main(
+            [
+                str(swept_run),
+                str(swept_run.parent / ".." / swept_run.parent.name / "sweep"),
+                "--out",
+                str(twice),
+            ]
+        )
+        == 0
+    )
+    once = tmp_path / "once"
+    assert plot.main([str(swept_run), "--out", str(once)]) == 0
+    assert (twice / "results.csv").read_text() == (once / "results.csv").read_text()
