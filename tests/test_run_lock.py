@@ -58,8 +58,10 @@ def test_a_second_run_or_resume_is_refused_while_the_first_runs_and_plot_reads_i
     pairs = [(r["step"], r["seed"]) for r in rows]
     assert len(pairs) == len(set(pairs)) == 4 * 2, pairs  # steps 0, 200, 400, 600; 2 seeds; once each
     assert RunDirectory(run).running_holder() is None  # the lock went with its process
-    # A resume refused for its steps leaves the run as it was (it could be resumed later).
+    # A resume refused for its steps leaves the run as it was (it could be resumed later), its lock
+    # file included.
     before = (run / "config.json").read_text()
+    lock = (run / "run.lock").stat().st_mtime_ns, (run / "run.lock").read_bytes()
     assert train.main(["--resume", str(run), "--steps", "200", "--no-progress"]) == 2
     assert "has done 600 steps; --steps 200 is fewer: give at least 600" in capsys.readouterr().err
     assert (run / "config.json").read_text() == before
@@ -74,6 +76,7 @@ def test_a_second_run_or_resume_is_refused_while_the_first_runs_and_plot_reads_i
         == f"error: {run / 'metrics.jsonl'}: line 3 is not a JSON row (damaged); remove or repair that line"
     )
     assert (run / "config.json").read_text() == before
+    assert ((run / "run.lock").stat().st_mtime_ns, (run / "run.lock").read_bytes()) == lock
 
 
 def test_a_run_killed_with_sigkill_can_be_resumed_at_once(tmp_path, capsys):
