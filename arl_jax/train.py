@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         return _main(argv, as_process=False)
-    finally:  # a stopped run leaves Ctrl-C ignored while it unwinds (runner.StopRequest)
+    finally:  # a stopped run leaves Ctrl-C ignored while it unwinds (run.stops.StopRequest)
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
 
@@ -251,7 +251,7 @@ def _main(argv: list[str] | None, as_process: bool) -> int:
             return DISK_FULL
         print(f"error: {where}: {e.strerror or e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as e:  # a stop (runner.Stopped names its signal), or Ctrl-C before one
+    except KeyboardInterrupt as e:  # a stop (stops.Stopped names its signal), or Ctrl-C before one
         return 128 + getattr(e, "signum", signal.SIGINT)
     print(f"run directory: {run_dir}")
     return 0
