@@ -210,7 +210,7 @@ def _main(argv: list[str] | None, as_process: bool) -> int:
     }
     try:
         overrides = args.set + sweep_overrides(args.sweep)
-        from arl_jax.algorithm.sharding import initialize_distributed
+        from arl_jax.run.distributed import initialize_distributed
 
         # Before any JAX call (the backend check below is one): jax.distributed must come first.
         initialize_distributed(

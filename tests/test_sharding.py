@@ -15,6 +15,7 @@ from stepping import metric_rows
 
 from arl_jax import train
 from arl_jax.algorithm import sharding
+from arl_jax.run import distributed
 
 TINY = ["--config", "tiny", "--seeds", "4", "--no-progress"]
 
@@ -44,7 +45,7 @@ def test_device_count_divides_the_seeds(capsys):
 
 def test_no_coordinator_means_single_host(monkeypatch):
     monkeypatch.delenv("ARL_COORDINATOR", raising=False)
-    assert sharding.initialize_distributed() is False
+    assert distributed.initialize_distributed() is False
 
 
 @pytest.mark.slow  # about 110 s on two cores from a cold cache; the default suite must stay under 10 minutes
@@ -55,11 +56,11 @@ def test_four_devices_equal_one_and_resume_on_one(tmp_path):
     script = textwrap.dedent(
         f"""
         import jax, socket
-        from arl_jax.algorithm import sharding
+        from arl_jax.run import distributed
         from arl_jax import train
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0)); port = s.getsockname()[1]
-        assert sharding.initialize_distributed(f"127.0.0.1:{{port}}", 1, 0)
+        assert distributed.initialize_distributed(f"127.0.0.1:{{port}}", 1, 0)
         assert jax.device_count() == 4 and jax.process_count() == 1
         assert train.main({TINY + ["--out", str(four)]!r}) == 0
         """
