@@ -1,5 +1,5 @@
 """Named scopes of the training step, so the compiled program says which stage launched each
-kernel (``host.kernels_by_scope``). ``step_scope(name)`` is ``jax.named_scope(name)`` that also
+kernel (``benchmarks/kernels.py``). ``step_scope(name)`` is ``jax.named_scope(name)`` that also
 records the name in ``NAMES``: the set to count by is whatever the code actually names, recorded
 when a decorated function is defined or a ``with`` block is traced (both before any program that
 holds it is compiled)."""

@@ -29,12 +29,12 @@ import os
 import sys
 
 import jax
+from kernels import kernels_by_kind, kernels_by_scope  # beside this script
 from throughput import benchmark_config, chunk_program, cost  # beside this script
 
 from arl_jax import config as config_lib
 from arl_jax import scopes
 from arl_jax.algorithm.trainer import Trainer
-from arl_jax.run.host import kernels_by_kind, kernels_by_scope
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

@@ -25,20 +25,13 @@ import time
 from unittest import mock
 
 import jax
+from kernels import kernels_by_kind, kernels_by_scope  # beside this script
 
 from arl_jax import config as config_lib
 from arl_jax import scopes
 from arl_jax.algorithm.trainer import RoleSlots, Trainer
 from arl_jax.run import runner
-from arl_jax.run.host import (
-    check_memory,
-    compile_and_time,
-    kernels_by_kind,
-    kernels_by_scope,
-    median,
-    reduce_chunk,
-    versions,
-)
+from arl_jax.run.host import check_memory, compile_and_time, median, reduce_chunk, versions
 
 
 def chunk_program(trainer: Trainer):

@@ -87,10 +87,10 @@ def test_methods_together_against_apart_and_the_method_axis(capsys):
 def test_gpu_kernels_compiles_the_training_chunk_for_a_given_device_and_counts_each_stage():
     import gpu_kernels
     import jax
+    from kernels import kernels_by_scope
 
     from arl_jax import config as config_lib
     from arl_jax import scopes
-    from arl_jax.run.host import kernels_by_scope
 
     cfg = config_lib.load("tiny", [], seeds=2, chunk_steps=3, eval_every=3, steps=256, warmup_steps=0)
     hlo = gpu_kernels.compile_chunk(cfg, jax.devices("cpu")[0])  # any device: here the CPU

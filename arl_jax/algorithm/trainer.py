@@ -5,7 +5,7 @@ is one env step of Algorithm 1 for one seed as a pure function, composed of
 the named steps below in the algorithm's order; :meth:`Trainer.chunk` scans it
 and is vmapped over seeds and jitted once. Each step is a named scope
 (``scopes.step_scope``), so the compiled program says which step launched each
-kernel (``host.kernels_by_scope``).
+kernel (``benchmarks/kernels.py``).
 
 Algorithm 1's lines, and where each is done (the README has the same table):
 

@@ -1,9 +1,13 @@
 """Kernel launches counted from a compiled program's HLO (benchmarks print them with every row)."""
 
+import sys
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 
-from arl_jax.run.host import kernel_launches, kernels_by_kind, kernels_by_scope
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from kernels import kernel_launches, kernels_by_kind, kernels_by_scope  # noqa: E402
 
 
 def _compiled(steps):
