@@ -80,6 +80,21 @@ sys.unraisablehook = _quiet_hook(sys.unraisablehook)
 
 
 @contextlib.contextmanager
+def _logging_off() -> Iterator[None]:
+    """Python's logging off (Orbax's absl reports of a failed write), stderr itself left alone: a
+    stop's message printed during a save must still be seen."""
+    loggers = [logging.getLogger(), logging.getLogger("absl")]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)
+
+
+@contextlib.contextmanager
 def _quiet() -> Iterator[None]:
     """Reads of a damaged checkpoint make Orbax, TensorStore and asyncio report the failure on their
     own (absl warnings, tracebacks, C++ status dumps written straight to the stderr file
@@ -178,7 +193,7 @@ def save(mngr: ocp.CheckpointManager, step: int, state, meta: dict, include_buff
         )
     sharding.barrier()
     try:
-        with _quiet():  # a failed write makes Orbax log its tracebacks; the caller says it in one line
+        with _logging_off():  # a failed write makes Orbax log its tracebacks; the caller says it in one line
             mngr.save(step, args=ocp.args.Composite(**args), force=True)
             mngr.wait_until_finished()
     except Exception as e:  # a full disk, a vanished folder: Orbax wraps the OSError in its own types
