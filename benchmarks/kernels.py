@@ -7,7 +7,7 @@ import re
 from collections import Counter
 
 # HLO instructions that launch no kernel of their own (control flow is counted through its bodies).
-_NO_KERNEL = {
+NO_KERNEL = {
     "parameter",
     "constant",
     "get-tuple-element",
@@ -79,7 +79,7 @@ def _count_kernels(hlo_text: str, key) -> Counter[str]:
                 total.update(max(counts, key=lambda c: sum(c.values()), default=Counter()))
             elif op == "call":
                 total.update(count(re.search(r"to_apply=%?([\w.\-]+)", rest).group(1)))
-            elif op not in _NO_KERNEL:
+            elif op not in NO_KERNEL:
                 total[key(op, rest)] += 1
         return total
 

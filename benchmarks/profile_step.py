@@ -31,6 +31,7 @@ from arl_jax.algorithm.trainer import Trainer
 from arl_jax.run.host import check_memory, versions
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
+from kernels import NO_KERNEL  # noqa: E402
 from throughput import benchmark_config, chunk_program  # noqa: E402
 
 _DTYPE_BYTES = {
@@ -49,7 +50,6 @@ _DTYPE_BYTES = {
     "pred": 1,
 }
 _SHAPE = re.compile(r"\b(f64|s64|u64|f32|s32|u32|bf16|f16|s16|u16|s8|u8|pred)\[([\d,]*)\]")
-_CONTAINERS = {"while", "conditional", "call"}
 _LINE = re.compile(r"^\s*(?:ROOT )?%?([\w.\-]+) = (.*?) ([\w\-]+)\((.*)$")
 
 
@@ -130,7 +130,7 @@ def main(argv=None) -> int:
     by_key = {_key(name): row for name, row in table.items()}
     for op, duration in device_events(xplane):
         stage, opcode, out_bytes, in_bytes = by_key.get(_key(op), ("(not in the program)", "", 0, 0))
-        if opcode in _CONTAINERS:  # a CPU thunk that times the kernels inside it
+        if opcode in NO_KERNEL:  # on a CPU a loop's or call's thunk times the kernels inside it
             continue
         if _key(op) not in by_key:
             unknown[op] += 1

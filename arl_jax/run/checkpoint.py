@@ -101,14 +101,10 @@ def _quiet() -> Iterator[None]:
     descriptor), hundreds of lines for one bad file; the caller says it in one line instead. So
     while a checkpoint is read, Python's logging is off and file descriptor 2 goes to a scratch
     file that is thrown away."""
-    loggers = [logging.getLogger(), logging.getLogger("absl")]
-    levels = [logger.level for logger in loggers]
-    for logger in loggers:
-        logger.setLevel(logging.CRITICAL + 1)
     sys.stderr.flush()
     saved = os.dup(2)
     try:
-        with tempfile.TemporaryFile() as sink:
+        with _logging_off(), tempfile.TemporaryFile() as sink:
             os.dup2(sink.fileno(), 2)
             try:
                 yield
@@ -125,8 +121,6 @@ def _quiet() -> Iterator[None]:
                 os.dup2(saved, 2)
     finally:
         os.close(saved)
-        for logger, level in zip(loggers, levels, strict=True):
-            logger.setLevel(level)
 
 
 # Leaves added to the TrainState after checkpoints were first written, and the value a checkpoint
