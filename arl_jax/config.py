@@ -22,6 +22,7 @@ from envs.base import PhysicsOptions
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 COMPUTE_DTYPES = ("auto", "float32", "bfloat16")
+MOMENT_DTYPES = ("float32", "bfloat16")
 DISC_INPUTS = ("state_action", "state")
 TRIAL_ENDS = ("horizon", "first_success")
 REWARD_SCALES = ("recent", "all_time", "raw")
@@ -184,6 +185,10 @@ class SpeedConfig:
     """Dtype of every network's matmuls and activations: float32, bfloat16 (parameters, Adam
     moments, targets and losses stay float32), or auto: bfloat16 on a GPU, float32 elsewhere
     (a run records the one it used). Its effect on learning and speed: benchmarks/RESULTS.md."""
+    moment_dtype: str = "float32"
+    """Storage dtype of Adam's first moment (the SAC learners' and RND's): float32, or bfloat16
+    (half its bytes read and written a step; changes the floats, so a default only with learning
+    evidence). Its measured effect: benchmarks/RESULTS.md."""
     devices: int | None = None
     """Devices to spread the seeds over (a `seed` mesh axis); unset: as many of the visible devices
     as divide the seed count evenly."""
@@ -466,6 +471,10 @@ def validate(cfg: Config) -> None:
     need(
         cfg.speed.compute_dtype in COMPUTE_DTYPES,
         f"speed.compute_dtype must be one of {', '.join(COMPUTE_DTYPES)}, got {cfg.speed.compute_dtype!r}",
+    )
+    need(
+        cfg.speed.moment_dtype in MOMENT_DTYPES,
+        f"speed.moment_dtype must be one of {', '.join(MOMENT_DTYPES)}, got {cfg.speed.moment_dtype!r}",
     )
     need(
         cfg.rnd.reward_scale in REWARD_SCALES,

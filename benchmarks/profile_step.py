@@ -68,11 +68,9 @@ def instructions(hlo_text: str, names: set[str]) -> dict[str, tuple[str, str, in
     out = {}
     for name, _result, op, rest in parsed:
         op_name = re.search(r'op_name="([^"]*)"', rest)
-        path = [p for p in (op_name.group(1).split("/") if op_name else []) if p in names]
-        path = [p for i, p in enumerate(path) if i == 0 or p != path[i - 1]]
         operands = re.findall(r"%([\w.\-]+)", rest.split(")")[0])
         out[name] = (
-            "/".join(path) or "(other)",
+            (op_name and stage_of_op_name(op_name.group(1), names)) or "(other)",
             op,
             result_bytes[name],
             sum(result_bytes.get(o, 0) for o in operands),
@@ -87,7 +85,7 @@ def _key(name: str) -> str:
 
 
 def device_events(xplane: str):
-    """(hlo_op, duration_ns) of every kernel (GPU) or XLA thunk (CPU) the trace holds."""
+    """(hlo_op, duration_ns, stats) of every kernel (GPU) or XLA thunk (CPU) the trace holds."""
     data = ProfileData.from_file(xplane)
     for plane in data.planes:
         if not (plane.name.startswith("/device:") or plane.name == "/host:CPU"):
@@ -97,7 +95,15 @@ def device_events(xplane: str):
                 stats = {k: v for k, v in event.stats}
                 op = stats.get("hlo_op")
                 if op is not None:
-                    yield str(op), float(event.duration_ns)
+                    yield str(op), float(event.duration_ns), stats
+
+
+def stage_of_op_name(op_name: str, names: set[str]) -> str | None:
+    """The stage an op_name path (``jit(run)/.../update_learners/critic/dot``) passes through, as
+    ``instructions`` spells it; None where it names none."""
+    path = [p for p in op_name.split("/") if p in names]
+    path = [p for i, p in enumerate(path) if i == 0 or p != path[i - 1]]
+    return "/".join(path) or None
 
 
 def main(argv=None) -> int:
@@ -127,13 +133,22 @@ def main(argv=None) -> int:
 
     time_ns, written, read, launches = (collections.Counter() for _ in range(4))
     unknown: collections.Counter[str] = collections.Counter()
+    modules: collections.Counter[str] = collections.Counter()
+    stat_names: collections.Counter[str] = collections.Counter()
     by_key = {_key(name): row for name, row in table.items()}
-    for op, duration in device_events(xplane):
+    for op, duration, stats in device_events(xplane):
         stage, opcode, out_bytes, in_bytes = by_key.get(_key(op), ("(not in the program)", "", 0, 0))
         if opcode in NO_KERNEL:  # on a CPU a loop's or call's thunk times the kernels inside it
             continue
+        modules[str(stats.get("hlo_module"))] += 1
+        stat_names.update(stats)
         if _key(op) not in by_key:
             unknown[op] += 1
+            # A kernel the program's text does not name may still carry its op_name path.
+            for field in ("tf_op", "long_name", "name"):
+                if field in stats and (found := stage_of_op_name(str(stats[field]), scopes.NAMES)):
+                    stage = f"{found} (by {field})"
+                    break
         time_ns[stage] += duration
         written[stage] += out_bytes
         read[stage] += in_bytes
@@ -152,6 +167,9 @@ def main(argv=None) -> int:
         "kernel_us_per_step": total_us,
         "events_not_in_program": sum(unknown.values()),
         "names_not_in_program": dict(unknown.most_common(12)),
+        "program_names_sample": sorted(by_key)[:: max(1, len(by_key) // 12)][:12],
+        "event_modules": dict(modules.most_common(6)),
+        "event_stats": sorted(stat_names),
         "by_stage": {
             s: {
                 "us_per_step": time_ns[s] / 1e3 / steps,

@@ -11,10 +11,16 @@ from arl_jax.learners.rnd import RND, BonusMoments
 from arl_jax.learners.sac import SAC, Transition
 
 
-def test_sac_learns_a_contextual_bandit():
+@pytest.mark.parametrize("moment_dtype", [jnp.float32, jnp.bfloat16])
+def test_sac_learns_a_contextual_bandit(moment_dtype):
     # One-step task (terminal after every action): reward -(a - 0.6 s)^2, best action 0.6 s.
-    sac = SAC(1, 1, SACConfig(hidden_sizes=(32, 32), learning_rate=3e-3, alpha=0.01))
+    sac = SAC(
+        1, 1, SACConfig(hidden_sizes=(32, 32), learning_rate=3e-3, alpha=0.01), moment_dtype=moment_dtype
+    )
     state = sac.init(jax.random.PRNGKey(0))
+    first_moment, second_moment = state.actor_opt_state.mu, state.actor_opt_state.nu
+    assert {x.dtype for x in jax.tree.leaves(first_moment)} == {jnp.dtype(moment_dtype)}
+    assert {x.dtype for x in jax.tree.leaves(second_moment)} == {jnp.dtype(jnp.float32)}
 
     def batch(key):
         k_obs, k_act = jax.random.split(key)

@@ -203,6 +203,19 @@ def test_auto_compute_dtype_is_bfloat16_on_a_gpu_only_and_a_run_records_the_one_
     assert config_lib.to_dict(pinned)["speed"]["compute_dtype"] == "bfloat16"
 
 
+def test_moment_dtype_is_checked_and_reaches_every_adam_first_moment():
+    with pytest.raises(config_lib.ConfigError, match="moment_dtype must be one of float32, bfloat16"):
+        config_lib.load("tiny", ["speed.moment_dtype=float16"])
+    state = Trainer(config_lib.load("tiny", ["speed.moment_dtype=bfloat16"], seeds=1)).init_all()
+    adams = [state.forward.actor_opt_state, state.reset.critic_opt_state, state.rnd.opt_state]
+    first_moments = [
+        leaf
+        for path, leaf in jax.tree_util.tree_leaves_with_path(adams)
+        if any(getattr(entry, "name", None) == "mu" for entry in path)
+    ]
+    assert first_moments and {x.dtype for x in first_moments} == {jnp.dtype(jnp.bfloat16)}
+
+
 @pytest.mark.slow  # about 60 s on two cores
 def test_bfloat16_compute_keeps_the_state_in_float32():
     with pytest.raises(config_lib.ConfigError, match="compute_dtype must be one of auto, float32, bfloat16"):

@@ -51,9 +51,16 @@ class SAC:
     """Static parts of one SAC learner (networks, optimisers, hyperparameters)."""
 
     def __init__(
-        self, obs_size: int, action_size: int, cfg: SACConfig, dtype=jnp.float32, entropy_backup: bool = True
+        self,
+        obs_size: int,
+        action_size: int,
+        cfg: SACConfig,
+        dtype=jnp.float32,
+        entropy_backup: bool = True,
+        moment_dtype=jnp.float32,
     ):
-        """``entropy_backup`` applies where ``cfg.entropy_backup`` is unset (the caller's default)."""
+        """``entropy_backup`` applies where ``cfg.entropy_backup`` is unset (the caller's default);
+        ``moment_dtype`` stores Adam's first moment."""
         self.cfg = cfg
         self.dtype = dtype
         self.entropy_backup = entropy_backup if cfg.entropy_backup is None else cfg.entropy_backup
@@ -63,7 +70,7 @@ class SAC:
         self.actor = Actor(cfg.hidden_sizes, action_size, dtype)
         self.critic = TwinCritic(cfg.hidden_sizes, dtype)
         # Adam's moments here; the learning rate is applied in update, so it may be a traced value.
-        self.optimizer = optax.scale_by_adam(b1=cfg.adam_b1, b2=cfg.adam_b2)
+        self.optimizer = optax.scale_by_adam(b1=cfg.adam_b1, b2=cfg.adam_b2, mu_dtype=moment_dtype)
 
     def hyper(self) -> SACHyper:
         cfg = self.cfg
