@@ -10,6 +10,12 @@ compiled program of the kernels that actually ran, counted once per run: ``writt
 kernel's output (each byte a kernel writes, once), ``read at most`` its operands (an upper
 bound: a gather or dynamic slice names its whole source buffer, of which it reads a few rows).
 Prints one JSON row and a table, slowest stage first.
+
+On a GPU the script turns XLA's command buffers (CUDA graphs) off before JAX starts: inside a graph
+the profiler names every kernel after the graph (``command_buffer_175``), not after its instruction,
+so no stage could be told (the H200's profile of 2026-12-24, benchmarks/RESULTS.md). At 50 lanes
+the card is busy 99% of the step either way, so the graphs' launch savings hardly change the split;
+the row records the flags it ran with.
 """
 
 from __future__ import annotations
@@ -18,9 +24,13 @@ import argparse
 import collections
 import glob
 import json
+import os
 import re
 import sys
 import tempfile
+
+if "xla_gpu_enable_command_buffer" not in os.environ.get("XLA_FLAGS", ""):  # before jax starts
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_gpu_enable_command_buffer=").strip()
 
 import jax
 import numpy as np
@@ -141,7 +151,7 @@ def main(argv=None) -> int:
         if opcode in NO_KERNEL:  # on a CPU a loop's or call's thunk times the kernels inside it
             continue
         modules[str(stats.get("hlo_module"))] += 1
-        stat_names.update(stats)
+        stat_names.update(stats.keys())
         if _key(op) not in by_key:
             unknown[op] += 1
             # A kernel the program's text does not name may still carry its op_name path.
@@ -163,6 +173,7 @@ def main(argv=None) -> int:
         "device": jax.devices()[0].device_kind,
         "command": " ".join(["python", *sys.argv]),
         "overrides": args.set,
+        "xla_flags": os.environ["XLA_FLAGS"],
         "versions": versions(),
         "kernel_us_per_step": total_us,
         "events_not_in_program": sum(unknown.values()),
