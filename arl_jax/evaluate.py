@@ -1,14 +1,13 @@
 """Command line: AS and SR of a checkpoint's deterministic forward policy, its critic's bias, its
 curriculum heatmap, a video and its discriminator's data by maze cell: ``python -m arl_jax.evaluate
 RUN_DIR_OR_CHECKPOINT [--episodes N] [--seed-index i] [--heatmap F] [--video F.mp4] [--labels]``.
-The rollouts themselves are :mod:`arl_jax.algorithm.rollout`'s, through :meth:`Trainer.evaluate` (the
-evaluation training logs); the cell table is :mod:`arl_jax.labels`'s.
+The rollouts themselves are :mod:`arl_jax.algorithm.rollout`'s, through the evaluation training logs
+(:func:`arl_jax.algorithm.evaluation.evaluate`); the cell table is :mod:`arl_jax.labels`'s.
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
 import sys
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import numpy as np
 
 from arl_jax import config as config_lib
 from arl_jax import labels
+from arl_jax.algorithm import evaluation as evaluation_lib
 from arl_jax.algorithm.trainer import Trainer, trainer_for
 from arl_jax.run import checkpoint as checkpoint_lib
 from arl_jax.run import saved
@@ -158,23 +158,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-@functools.lru_cache(maxsize=4)
-def _evaluation(trainer: Trainer, episodes: int):
-    """AS, SR and the critic's bias of every seed, jitted once per trainer (trainer_for) and size."""
-    return jax.jit(lambda s, k: trainer.evaluate(s, k, episodes))
-
-
-@functools.lru_cache(maxsize=4)
-def _score_grid(trainer: Trainer):
-    return jax.jit(jax.vmap(trainer.curriculum_grid, (0, None, 0)))
-
-
 def _print_table(trainer: Trainer, state, pick, step: int, episodes: int, seed: int) -> None:
     """AS and SR per seed and as mean ± std, from uniform valid starts and the initial distribution,
     and the forward critic's Q at uniform starts with its bias against the Monte-Carlo return
     (a method column where the run trains several)."""
     keys = jax.random.split(jax.random.PRNGKey(seed), len(pick))
-    result = jax.device_get(_evaluation(trainer, episodes)(state, keys))
+    result = jax.device_get(evaluation_lib.programs(trainer, None, episodes).evaluate(state, keys))
     valid = {m: result[f"eval/{m}"] for m in ("avg_steps", "success_rate")}
     initial = {m: result[f"eval_deployed/{m}"] for m in ("avg_steps", "success_rate")}
     q, bias = result["eval/forward_q"], result["eval/forward_q_bias"]
@@ -267,7 +256,7 @@ def _heatmap(trainer, state, path: Path, step: int, seeds: np.ndarray) -> None:
 
     probe, grid = trainer.env.probe_states()
     keys = jax.random.split(jax.random.PRNGKey(1), state.counters.env_steps.shape[0])
-    probs = np.asarray(_score_grid(trainer)(state, probe, keys)).mean(axis=0)
+    probs = np.asarray(evaluation_lib.programs(trainer).score_grid(state, probe, keys)).mean(axis=0)
     field = np.full(grid["free"].shape, np.nan, np.float32)
     field[grid["free"]] = probs
     xs, ys = grid["x"], grid["y"]

@@ -13,7 +13,7 @@ def select_tree(pred: jax.Array, new, old):
 
 def merge_seeds(tree):
     """Every leaf's seed and episode axes ``[seeds, E, ...]`` as one ``[seeds * E, ...]``: all seeds'
-    episodes one batch for the env (``Trainer.evaluate``)."""
+    episodes one batch for the env (``evaluation.evaluate``)."""
     return jax.tree.map(lambda x: x.reshape(x.shape[0] * x.shape[1], *x.shape[2:]), tree)
 
 

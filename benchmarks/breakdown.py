@@ -32,7 +32,9 @@ from throughput import donated_cost  # beside this script
 
 from arl_jax import config as config_lib
 from arl_jax.algorithm import buffer as buffer_lib
-from arl_jax.algorithm.trainer import RoleSlots, Trainer
+from arl_jax.algorithm import chunk as chunk_lib
+from arl_jax.algorithm.chunk import RoleSlots
+from arl_jax.algorithm.trainer import Trainer
 from arl_jax.learners.sac import Transition
 from arl_jax.run.host import compile_and_time, median, versions
 
@@ -126,9 +128,12 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
         "env_step": (v(env_step), (state.env, key)),
         "sample_2_batches": (v(sample), ((state.forward_buffer, state.reset_buffer), jnp.float32(0), key)),
         "write_2_buffers": (v(write), ((state.forward_buffer, state.reset_buffer), key)),
-        # The step as a chunk's loop runs it (its carry in role slots), not Trainer.step: a chunk of one
-        # step would trade the slots in and out on every step (1.097 against 0.887 ms on an H100).
-        "full_step": (v(lambda c: trainer.chunk_step(c)[0]), trainer.chunk_carry(state)),
+        # The step as a chunk's loop runs it (its carry in role slots): a chunk of one step would trade
+        # the slots in and out on every step.
+        "full_step": (
+            v(lambda c: chunk_lib.step(trainer, c)[0]),
+            chunk_lib.carry_of(state, chunk_lib.uses_role_slots(trainer.cfg)),
+        ),
     }
 
 

@@ -29,20 +29,16 @@ from kernels import kernels_by_kind, kernels_by_scope  # beside this script
 
 from arl_jax import config as config_lib
 from arl_jax import scopes
-from arl_jax.algorithm.trainer import RoleSlots, Trainer
+from arl_jax.algorithm import chunk as chunk_lib
+from arl_jax.algorithm.trainer import Trainer
 from arl_jax.run import runner
 from arl_jax.run.host import check_memory, compile_and_time, median, reduce_chunk, versions
 
 
 def chunk_program(trainer: Trainer):
-    """The jitted, vmapped training chunk as a run compiles it: state in (donated), state and the
-    chunk's reduced metrics out."""
-
-    def run(s):
-        s, metrics = jax.vmap(trainer.chunk)(s)
-        return s, reduce_chunk(metrics)
-
-    return jax.jit(run, donate_argnums=0)
+    """The jitted, vmapped training chunk as a run compiles it on one device: state in (donated),
+    state and the chunk's reduced metrics out."""
+    return chunk_lib.program(trainer, reduce_chunk)
 
 
 def measure(
@@ -198,23 +194,24 @@ _held_locks: list = []
 
 def cost(cfg: config_lib.Config) -> dict:
     """XLA's cost analysis of one env step of all seeds as a chunk runs it
-    (``Trainer.chunk_step``, its carry donated as a run's chunk donates its state; undonated, every
+    (``chunk.step``, its carry donated as a run's chunk donates its state; undonated, every
     layout counts some 100-200 MB less at 10 seeds and the stacked pass's excess is the same):
     FLOPs and bytes accessed. One step, not the scanned chunk: the
     analysis counts a loop's body once, whatever its trip count, and so counts
-    the swap of the two roles' slots (``RoleSlots.acting_as``), a loop run only on the steps where
+    the swap of the two roles' slots (``chunk.RoleSlots.acting_as``), a loop run only on the steps where
     some seed's role changes, as if it ran on every step; with role slots the row adds
     ``bytes_without_role_change_per_step``, the same step compiled with the swap left out: what a
     step on which no seed's role changes accesses."""
     trainer = Trainer(cfg)
-    carry = jax.eval_shape(lambda: jax.vmap(trainer.chunk_carry)(trainer.init_all()))
+    slots = chunk_lib.uses_role_slots(cfg)
+    carry = jax.eval_shape(lambda: jax.vmap(lambda s: chunk_lib.carry_of(s, slots))(trainer.init_all()))
 
     def analysed():
-        return donated_cost(jax.vmap(trainer.chunk_step), carry)
+        return donated_cost(jax.vmap(lambda c: chunk_lib.step(trainer, c)), carry)
 
     row = analysed()
-    if trainer.role_slots:
-        with mock.patch.object(RoleSlots, "acting_as", lambda slots, forward_now: slots):
+    if slots:
+        with mock.patch.object(chunk_lib.RoleSlots, "acting_as", lambda slots, forward_now: slots):
             row["bytes_without_role_change_per_step"] = analysed()["bytes_per_step"]
     return row
 

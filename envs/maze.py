@@ -57,19 +57,13 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "#G..#",
         "#####",
     ),
-    # Four routes into the goal in the middle of a 3x3 room with the plus's four arm tips, and a 3-cell
-    # tail corridor from the top tip out to the initial state (16 cells): several paths from most valid
-    # states, as the paper says of every task but 1way, and a far end from which a random policy seldom
-    # finds the goal (10% of 500-step episodes). Chosen on 2026-12-22 as the one of four 4way layouts
-    # run at the paper's settings where ResetRL stays behind OracleRL, as in Table II
-    # (results/h100_2026-12-22_tail_layouts/). The tail costs Table II's scale: its shortest-path
-    # controller needs 1.30x Table II's OracleRL steps.
+    # Four routes into the goal in a 3x3 room with the plus's arm tips, and a 3-cell tail from the top
+    # tip out to the initial state: several paths from most states, as the paper says of every task but
+    # 1way, and a far end a random policy seldom leaves (why this one of five: docs/environments.md).
     "4way": ("#######", "#...###", *_DIAMOND[1:]),
-    # maze2d_4way from 2026-12-22 until the tail was added: the diamond alone at Table II's scale (1.02x),
-    # the initial state the top tip, 2 cells out. ResetRL kept up with OracleRL on it at the paper's
-    # settings (results/h100_2026-12-22_table2_4way/).
+    # The diamond alone, the initial state the top tip, 2 cells out.
     "4way_diamond": _DIAMOND,
-    # Screened beside it: the 3x3 room alone (two shortest paths from each corner); ResetRL kept up.
+    # The 3x3 room alone: two shortest paths from each corner.
     "4way_room": (
         "#####",
         "#...#",
@@ -77,9 +71,7 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "#...#",
         "#####",
     ),
-    # Screened beside the 4way (2026-12-22): the room with a 3-cell tail from its top-left corner (a random
-    # policy from its end finds the goal in 8% of episodes; 1.31x Table II's scale). ResetRL fell behind
-    # OracleRL on the way and caught up by 240k steps (results/h100_2026-12-22_tail_layouts/).
+    # The room with a 3-cell tail from its top-left corner out to the initial state.
     "4way_room_tail": (
         "#######",
         "#..####",
@@ -89,9 +81,7 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "##...##",
         "#######",
     ),
-    # maze2d_4way until 2026-12-22 (the runs of results/h100_2026-12-21/): four arms of 2 cells from the
-    # goal in the middle, one path from each cell. An untrained policy solved about half its starts
-    # (0.48), ResetRL 0.98 at 72k steps.
+    # Four arms of 2 cells around the goal: one path from each cell.
     "4way_plus": (
         "#######",
         "###.###",
@@ -101,8 +91,7 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
         "###.###",
         "#######",
     ),
-    # The layouts every result before 2026-12-18 was made on, named maze2d_*_way until then:
-    # 1.6-2x Table II's scale, kept as harder tasks.
+    # 1.6-2x Table II's scale, kept as harder tasks (the layouts of the results before 2026-12-18).
     "1way_long": (
         "#######",
         "#G....#",

@@ -15,7 +15,7 @@ from arl_jax import config as config_lib
 from arl_jax import evaluate, train
 from arl_jax.algorithm.trainer import Trainer
 from arl_jax.run import checkpoint as checkpoint_lib
-from arl_jax.run import runner
+from arl_jax.run import compat, runner
 from arl_jax.run.saved import saved_run
 
 # The CLI test's program too, so the persistent compilation cache serves both.
@@ -231,7 +231,7 @@ def test_a_checkpoint_from_before_a_leaf_was_added_restores_it_as_a_fresh_state_
     mngr = checkpoint_lib.manager(tmp_path, keep=1)
     flatten = checkpoint_lib._flatten
     old = lambda tree, buffers: {  # noqa: E731  (a checkpoint written before start_prob existed)
-        k: v for k, v in flatten(tree, buffers).items() if k not in checkpoint_lib.ADDED_LEAVES
+        k: v for k, v in flatten(tree, buffers).items() if k not in compat.ADDED_LEAVES
     }
     monkeypatch.setattr(checkpoint_lib, "_flatten", old)
     checkpoint_lib.save(mngr, 100, state, {}, include_buffers=False)

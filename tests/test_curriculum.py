@@ -61,7 +61,7 @@ def test_ours_hands_over_inside_the_band_or_after_t_reset():
     assert yes(rule.hand_over(*sig(0.99, steps=T)))
     assert yes(rule.manual_reset_after_trial(jnp.bool_(False)))
     assert not yes(rule.manual_reset_after_trial(jnp.bool_(True)))
-    assert not yes(rule.abort_forward(*sig(q=-1e9)))
+    assert not yes(rule.lnt_abort(*sig(q=-1e9)))
     assert not yes(rule.manual_reset_after_reset_step(jnp.int32(T), jnp.bool_(False), limits()))
     assert rewards(rule) == [0.25, 0.25] and rule.manual_reset_state(Env(), None) == "initial"
 
@@ -95,7 +95,7 @@ def test_episodic_methods_reset_manually_after_every_episode(name, target):
 
 def test_lnt_aborts_on_low_reset_value_and_resets_manually_only_when_it_cannot_return():
     rule = RULES["lnt"]
-    assert yes(rule.abort_forward(*sig(q=-10.5))) and not yes(rule.abort_forward(*sig(q=-9.5)))
+    assert yes(rule.lnt_abort(*sig(q=-10.5))) and not yes(rule.lnt_abort(*sig(q=-9.5)))
     assert yes(rule.hand_over(*sig(steps=1, home=True)))
     assert not yes(rule.hand_over(*sig(0.5, steps=T - 1, home=False)))  # C plays no part
     assert not yes(rule.manual_reset_after_trial(jnp.bool_(False)))
@@ -114,15 +114,16 @@ def test_the_band_is_checked_at_the_action_its_key_names(forward_action, hands_o
     C(s, a_r) = 0.007 below it, so only the forward action's score hands over."""
     import jax
 
-    from arl_jax.algorithm.trainer import Actions, Trainer
+    from arl_jax.algorithm.step import Actions, Roles
+    from arl_jax.algorithm.trainer import Trainer
 
     option = f"curriculum.score_with_forward_action={str(forward_action).lower()}"
     trainer = Trainer(config_lib.load("tiny", [option]))
     trainer.disc.prob = lambda state, obs, action: jax.nn.sigmoid(5.0 * action[..., 0])
     state = trainer.init(jax.random.PRNGKey(0))
     actions = Actions(forward=jnp.zeros(2), reset=-jnp.ones(2), warm=jnp.bool_(False))
-    phase = trainer.decide_phase(state, actions)
-    assert bool(phase.trial_begins) is hands_over
+    phase = trainer.decide_phase(state, Roles(state.forward, state.reset), actions)
+    assert bool(phase.hand_over) is hands_over
     expected = 0.5 if forward_action else float(jax.nn.sigmoid(-5.0))
     assert float(phase.disc_prob) == pytest.approx(expected, rel=1e-6)
 

@@ -50,7 +50,7 @@ def _graph(package: str) -> dict[str, set[str]]:
 
 
 # arl_jax's floors, lowest first: a module imports from its own floor or the ones below it only.
-FLOORS = ["base", "learners", "algorithm", "run", "commands"]
+FLOORS = ["base", "learners", "algorithm", "run", "report", "commands"]
 BASE = {"arl_jax.config", "arl_jax.scopes", "arl_jax.trees"}
 
 

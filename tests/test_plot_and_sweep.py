@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from arl_jax import plot, train
+from arl_jax.report import figures, tables
+from arl_jax.report import runs as runs_lib
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +71,8 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
         assert (tmp_path / name).stat().st_size > 1000 or name.endswith((".md", ".csv"))
     # The diagnostics read each learner's metrics where it learned: the labels whose reset phases ran
     # (without a band they run T_reset steps) have reset Q values.
-    runs = [plot.load_run(swept_run)]
-    data = plot.series(runs, [key for key, *_ in plot.DIAGNOSTICS])
+    runs = [runs_lib.load_run(swept_run)]
+    data = runs_lib.series(runs, [key for key, *_ in runs_lib.DIAGNOSTICS])
     assert set(data) == {"ours [none]", "ours [0.3/0.7]", "r3l"}
     assert data["ours [none]"]["reset/q"] and data["r3l"]["reset/q"]
     diagnostics = (tmp_path / "diagnostics.md").read_text()
@@ -101,8 +103,8 @@ def test_plot_makes_curves_table_and_curriculum_figure(swept_run, tmp_path):
         "| maze2d_1way SR at step 0 | maze2d_1way MR | maze2d_1way MR per 1M steps | maze2d_1way step "
         "| maze2d_1way Table II AS / SR / MR |"
     )
-    entry = next(t for t in plot.results_table(runs) if t["method"] == "r3l")
-    step0 = [r for r in plot.load_run(swept_run)[1] if r["step"] == 0 and r["method"] == "r3l"]
+    entry = next(t for t in tables.results_table(runs) if t["method"] == "r3l")
+    step0 = [r for r in runs_lib.load_run(swept_run)[1] if r["step"] == 0 and r["method"] == "r3l"]
     assert entry["SR0_mean"] == pytest.approx(np.mean([r["eval/success_rate"] for r in step0]))
     assert entry["MR_per_M_mean"] == pytest.approx(entry["MR_mean"] * 1e6 / 400)
     assert [line.split(" | ")[0] for line in lines[2:]] == ["| r3l", "| ours [0.3/0.7]", "| ours [none]"]
@@ -214,7 +216,7 @@ def test_the_diagnostics_figure_leaves_out_what_no_run_logged_and_labels_every_a
     ]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        fig, axes = plot._plot_panels([(meta, rows)], plot.DIAGNOSTICS, columns=4)
+        fig, axes = figures._plot_panels([(meta, rows)], runs_lib.DIAGNOSTICS, columns=4)
     drawn = [ax for ax in axes if ax.get_visible()]
     assert [ax.get_title() for ax in drawn] == ["forward Q", "forward policy entropy"]
     assert all(ax.get_ylabel() for ax in drawn)

@@ -85,7 +85,6 @@ def test_four_devices_equal_one_and_resume_on_one(tmp_path):
     assert_rows_close(metric_rows(resumed / "metrics.jsonl"), metric_rows(four / "metrics.jsonl"))
 
 
-@pytest.mark.slow  # 3 JAX processes on 2 cores; under load its shutdown barrier timed out (see issue 60)
 def test_two_processes_equal_one_process_on_two_devices(tmp_path):
     """A multi-host run from the command line: two processes on localhost, one CPU device each
     (jax.distributed, gloo collectives), one seed each, write the same metrics as one process whose

@@ -9,6 +9,7 @@ from stepping import T_FORWARD, T_RESET, make, run_steps
 
 from arl_jax import config as config_lib
 from arl_jax.algorithm import buffer as buffer_lib
+from arl_jax.algorithm import chunk as chunk_lib
 from arl_jax.algorithm.trainer import FORWARD, RESET, Trainer
 
 
@@ -151,30 +152,32 @@ def test_a_state_that_cannot_fit_is_refused_naming_what_does_not_fit(monkeypatch
     host.check_memory(Trainer(config_lib.load("tiny")), device)  # what fits passes
 
 
-def both_roles_updated(cfg) -> Trainer:
-    """A trainer that updates both roles every step and keeps the acting one's, as it does where
-    the roles' sizes differ: the plain reference the role slots must equal."""
-    trainer = Trainer(cfg)
-    trainer.role_slots = False  # read when the step is traced
-    return trainer
+def plain_steps(trainer: Trainer, state, steps: int):
+    """``steps`` of the plain step (:meth:`step.Algorithm.step`: both roles' states in their own
+    places, both updated and the acting one's kept), looped on the host: the reference the chunk
+    runner must equal. Metrics stacked ``[seeds, steps]`` as a chunk's."""
+    step = jax.jit(jax.vmap(trainer.step))
+    rows = []
+    for _ in range(steps):
+        state, metrics = step(state)
+        rows.append(metrics)
+    return state, {k: jnp.stack([r[k].astype(jnp.float32) for r in rows], axis=1) for k in rows[0]}
 
 
 @pytest.mark.heavy  # the slowest of the default checks: the README's test command runs it after the rest
-def test_role_slots_and_an_unrolled_loop_equal_the_plain_step():
+def test_the_chunk_runner_equals_the_plain_step_looped():
     # A band the untrained C (about 0.5) misses: the reset role acts too within these 100 steps.
-    # A short warm-up, so that both roles' buffers fill a batch and both roles learn.
+    # A short warm-up, so that both roles' buffers fill a batch and both roles learn. The chunk also
+    # unrolls its loop (scan_unroll, a speed option: the same steps), so one compile checks both.
     band = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9", "warmup_steps=10"]
-    slotted = Trainer(config_lib.load("tiny", band))
-    # The reference also unrolls its loop (scan_unroll, a speed option: the same steps), so that one
-    # compile fewer checks both.
-    both = both_roles_updated(config_lib.load("tiny", [*band, "scan_unroll=2"]))
-    assert slotted.role_slots
+    slotted = Trainer(config_lib.load("tiny", [*band, "scan_unroll=2"]))
+    assert chunk_lib.uses_role_slots(slotted.cfg)
     init = slotted.init_all()
     # Role slots: the acting role's state updated where it lies, the slots traded when the role
-    # changes (some seeds change roles within these 100 steps, others never do). XLA may fuse across
-    # the unrolled steps, which moves the last float bits: close, not equal.
+    # changes (some seeds change roles within these 100 steps, others never do). XLA fuses
+    # differently in the two programs, which moves the last float bits: close, not equal.
     a, metrics_a = jax.jit(jax.vmap(slotted.chunk))(init)
-    b, metrics_b = jax.jit(jax.vmap(both.chunk))(init)
+    b, metrics_b = plain_steps(slotted, init, slotted.cfg.speed.chunk_steps)
     assert int(a.counters.env_steps[0]) == 100 and float(jnp.mean(a.counters.reset_steps)) > 0
     # Every learner took steps, so their parameters say whether each update is the plain one.
     assert float(jnp.mean(a.counters.trials)) > 0
@@ -190,8 +193,8 @@ def test_role_slots_and_an_unrolled_loop_equal_the_plain_step():
             getattr(init, role).actor_params,
         )
         assert max(jax.tree.leaves(moved)) > 1e-4, role
-    # Different sizes per role: both are updated.
-    assert not Trainer(config_lib.load("tiny", ["reset.hidden_sizes=8,8"])).role_slots
+    # Different sizes per role: the chunk carries both in their places and updates both.
+    assert not chunk_lib.uses_role_slots(config_lib.load("tiny", ["reset.hidden_sizes=8,8"]))
 
 
 def test_auto_compute_dtype_is_bfloat16_on_a_gpu_only_and_a_run_records_the_one_it_used():
@@ -263,10 +266,9 @@ def test_role_slots_equal_the_plain_step_where_seeds_change_roles_apart():
     # LNT beside ours: LNT's rule reads the reset critic in every phase, and its seeds abort
     # trials at their own steps, so the seeds' roles change apart.
     args = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9", "sweep_method=ours,lnt"]
-    both = both_roles_updated(config_lib.load("tiny", args))
     slotted = Trainer(config_lib.load("tiny", args))
     init = slotted.init_all()
-    a, metrics_a = jax.jit(jax.vmap(both.chunk))(init)
+    a, metrics_a = plain_steps(slotted, init, slotted.cfg.speed.chunk_steps)
     b, metrics_b = jax.jit(jax.vmap(slotted.chunk))(init)
     assert len(set(a.counters.reset_steps.tolist())) > 1
     chex.assert_trees_all_equal(a.counters, b.counters)

@@ -87,7 +87,7 @@ class Rule:
     description: str
     reads_band: bool = True  # its reset phase reads lambda1 and lambda2 (a lambda sweep changes it)
     has_reset_phase: bool = True
-    uses_reset_q: bool = False  # abort_forward reads Q_reset(s, a) (computed only if so)
+    uses_reset_q: bool = False  # lnt_abort reads Q_reset(s, a) (computed only if so)
     plain_reset_critic: bool = False  # the reset critic learns values without SAC's entropy term
 
     def reset_phase_limit(self, cfg: Config, reset_steps: int) -> int:
@@ -95,7 +95,7 @@ class Rule:
         return reset_steps
 
     def abort_threshold(self, cfg: Config, reset_steps: int) -> float:
-        """q_min of :meth:`abort_forward` (NaN where the method never aborts)."""
+        """q_min of :meth:`lnt_abort` (NaN where the method never aborts)."""
         return float("nan")
 
     def hand_over(self, sig: Signals, lim: Limits) -> jax.Array:
@@ -103,7 +103,7 @@ class Rule:
         in_band = band_contains(sig.disc_prob, lim.lambda1, lim.lambda2)
         return in_band | (sig.reset_steps >= lim.max_reset_steps)
 
-    def abort_forward(self, sig: Signals, lim: Limits) -> jax.Array:
+    def lnt_abort(self, sig: Signals, lim: Limits) -> jax.Array:
         """True where a running forward phase stops before acting (its trial fails)."""
         return jnp.zeros((), bool)
 
@@ -173,7 +173,7 @@ class LNT(Rule):
     def hand_over(self, sig: Signals, lim: Limits) -> jax.Array:
         return sig.in_initial_region | (sig.reset_steps >= lim.max_reset_steps)
 
-    def abort_forward(self, sig: Signals, lim: Limits) -> jax.Array:
+    def lnt_abort(self, sig: Signals, lim: Limits) -> jax.Array:
         return sig.reset_q < lim.q_min
 
     def manual_reset_after_trial(self, success: jax.Array) -> jax.Array:

@@ -77,6 +77,29 @@ def barrier(timeout_s: int = 3600) -> None:
         distributed.global_state.client.wait_at_barrier(f"arl_jax_{next(_barriers)}", timeout_s * 1000)
 
 
+def any_process(*flags: bool) -> tuple[bool, ...]:
+    """Each flag, true where it is true on any process: a decision every process must take alike
+    (whether to stop, to save), made from what each saw on its own (a signal, its clock)."""
+    if jax.process_count() == 1:
+        return tuple(bool(f) for f in flags)
+    from jax.experimental import multihost_utils
+
+    barrier()
+    seen = np.asarray(multihost_utils.process_allgather(np.asarray(flags, np.int32)))
+    return tuple(bool(f) for f in seen.reshape(jax.process_count(), len(flags)).any(axis=0))
+
+
+def from_process_zero(value: int) -> int:
+    """Process 0's ``value`` on every process: a choice from a measurement (the CPU's speed) that
+    each process would make differently, while all must compile the same programs."""
+    if jax.process_count() == 1:
+        return value
+    from jax.experimental import multihost_utils
+
+    barrier()
+    return int(multihost_utils.broadcast_one_to_all(np.int32(value)))
+
+
 def to_host(tree):
     """Every array of ``tree`` as numpy on this host, gathered across devices (and processes)."""
     if jax.process_count() > 1:

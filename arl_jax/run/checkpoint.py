@@ -26,11 +26,11 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
 from arl_jax.algorithm import sharding
+from arl_jax.run import compat
 
 BUFFER_FIELDS = ("forward_buffer", "reset_buffer")
 FAILED_READ_SETTLE_S = 0.5
@@ -121,11 +121,6 @@ def _quiet() -> Iterator[None]:
                 os.dup2(saved, 2)
     finally:
         os.close(saved)
-
-
-# Leaves added to the TrainState after checkpoints were first written, and the value a checkpoint
-# without one restores them with (as a fresh state has it; diagnostics only, nothing training reads).
-ADDED_LEAVES = {".curriculum.start_prob": np.nan}
 
 
 def _is_buffer(name: str) -> bool:
@@ -305,9 +300,11 @@ def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: b
         saved = _saved_shapes(mngr, step, item)
         if saved is None:
             raise CorruptCheckpoint(f"{where} is corrupt: the metadata of its {item!r} arrays cannot be read")
-        missing.update({name: arrays.pop(name) for name in set(ADDED_LEAVES) - set(saved) if name in arrays})
+        missing.update(
+            {name: arrays.pop(name) for name in set(compat.ADDED_LEAVES) - set(saved) if name in arrays}
+        )
         for name, leaf in arrays.items():
-            if _is_old_rows(name, saved.get(name), leaf.shape):
+            if compat.is_old_rows(name, saved.get(name), leaf.shape):
                 arrays[name] = jax.ShapeDtypeStruct(saved[name], leaf.dtype, sharding=leaf.sharding)
                 old_rows.append(name)
         misfit = _misfit(saved, arrays)
@@ -322,25 +319,11 @@ def restore(mngr: ocp.CheckpointManager, step: int, template, include_buffers: b
         first_line = first_line.split(" See full TensorStore details")[0]  # then a repr of the spec
         raise CorruptCheckpoint(f"{where} is corrupt: {first_line}") from None
     arrays = dict(restored["state"])
-    arrays.update({name: np.full(x.shape, ADDED_LEAVES[name], x.dtype) for name, x in missing.items()})
+    arrays.update({name: np.full(x.shape, compat.ADDED_LEAVES[name], x.dtype) for name, x in missing.items()})
     if include_buffers:
         buffers = restored["buffers"]
-        arrays.update({k: _with_new_columns(v) if k in old_rows else v for k, v in buffers.items()})
+        arrays.update({k: compat.with_new_columns(v) if k in old_rows else v for k, v in buffers.items()})
     return _unflatten(arrays, template)
-
-
-def _is_old_rows(name: str, saved: tuple | None, wanted: tuple) -> bool:
-    """A buffer's rows saved before they gained their ``step`` and ``decisive`` columns (2026-12-18)."""
-    if not name.endswith("_buffer.rows") or saved is None:
-        return False
-    return tuple(saved[:-1]) == tuple(wanted[:-1]) and saved[-1] + 2 == wanted[-1]
-
-
-def _with_new_columns(rows):
-    """Old rows (..., trial, label) as today's (..., trial, step, label, decisive), the two new columns 0:
-    ``disc.balance=trial`` then draws an old transition as the paper's sampling does (itself)."""
-    zeros = jnp.zeros(rows.shape[:-1] + (1,), rows.dtype)
-    return jnp.concatenate([rows[..., :-1], zeros, rows[..., -1:], zeros], axis=-1)
 
 
 def restore_newest_intact(

@@ -20,11 +20,14 @@ import numpy as np
 from tqdm import tqdm
 from tqdm.std import EMA
 
+from arl_jax.algorithm import chunk as chunk_lib
+from arl_jax.algorithm import evaluation as evaluation_lib
 from arl_jax.algorithm import sharding
 from arl_jax.algorithm.curriculum import group_labels
 from arl_jax.algorithm.trainer import Trainer, trainer_for
 from arl_jax.config import Config, ConfigError, to_dict
 from arl_jax.run import checkpoint as checkpoint_lib
+from arl_jax.run import compat
 from arl_jax.run.host import check_memory, median, reduce_chunk, versions
 from arl_jax.run.metric_log import MetricLog, TensorBoard, seed_rows
 from arl_jax.run.run_dir import RunDirectory
@@ -74,7 +77,8 @@ def step_seconds_estimate(trainer: Trainer) -> float:
     FLOPs (XLA's count of the lowered program) at ``STEP_MATMUL_EFFICIENCY`` of the measured matmul
     rate."""
     shapes = jax.eval_shape(trainer.init_all)
-    flops = jax.jit(jax.vmap(trainer.step)).lower(shapes).cost_analysis().get("flops", 0.0)
+    one_step = jax.vmap(lambda s: chunk_lib.one_step(trainer, s))
+    flops = jax.jit(one_step).lower(shapes).cost_analysis().get("flops", 0.0)
     return flops / (STEP_MATMUL_EFFICIENCY * matmul_flops_per_s())
 
 
@@ -95,7 +99,8 @@ def sized_for_this_machine(cfg: Config, resume: bool) -> tuple[Config, Trainer]:
     if not cfg.speed.chunk_auto or jax.default_backend() != "cpu" or resume:
         return cfg, trainer
     step_s = step_seconds_estimate(trainer)
-    chunk = chunk_for(cfg, step_s)
+    # Every process of a multi-host run must compile the same chunk: process 0's measurement decides.
+    chunk = sharding.from_process_zero(chunk_for(cfg, step_s))
     if chunk == cfg.speed.chunk_steps:
         return cfg, trainer
     print(
@@ -159,19 +164,11 @@ class Programs:
 
     @classmethod
     def of(cls, trainer: Trainer, mesh) -> Programs:
-        def run(state):
-            state, metrics = jax.vmap(trainer.chunk)(state)
-            return state, reduce_chunk(metrics)
-
-        grid_specs = (sharding.SEEDS, sharding.REPLICATED, sharding.SEEDS)
+        evaluation = evaluation_lib.programs(trainer, mesh)
         return cls(
-            chunk=jax.jit(sharding.per_device(run, mesh), donate_argnums=0),
-            evaluate=jax.jit(sharding.per_device(trainer.evaluate, mesh)),
-            score_grid=jax.jit(
-                sharding.per_device(
-                    jax.vmap(trainer.curriculum_grid, (0, None, 0)), mesh, in_specs=grid_specs
-                )
-            ),
+            chunk=chunk_lib.program(trainer, reduce_chunk, mesh),
+            evaluate=evaluation.evaluate,
+            score_grid=evaluation.score_grid,
         )
 
 
@@ -222,6 +219,7 @@ class Run:
     def _meta(self, device, n_devices: int) -> dict:
         trainer = self.trainer
         return {
+            "format": compat.FORMAT,
             "config": to_dict(self.cfg),
             "derived": vars(trainer.derived),
             "ranges": [g.range for g in trainer.groups],
@@ -306,15 +304,22 @@ class Run:
             "MR": f"{np.mean(counters.manual_resets):.0f}",
         }
 
-    def _due(self, logged: bool) -> bool:
-        """A checkpoint now: at a log step far enough from the last, at the end, or (bounded in wall
-        time too: a kill loses minutes, whatever a step costs here) every_minutes after the last."""
+    def _due(self, logged: bool, late: bool) -> bool:
+        """A checkpoint now: at a log step far enough from the last, at the end, or ``late``."""
         cfg = self.cfg
         far = self.step - self.last_checkpoint >= cfg.checkpoint.every or self.step == cfg.steps
-        late = cfg.checkpoint.every_minutes > 0 and (
-            time.time() - self.last_save_time >= 60.0 * cfg.checkpoint.every_minutes
-        )
         return ((logged and far) or late) and self.step > self.last_checkpoint and not self.stop.requested
+
+    def _agree(self) -> bool:
+        """Whether a checkpoint is late (bounded in wall time too: a kill loses minutes, whatever a
+        step costs here), and any stop, as every process sees them: each answer depends on what one
+        process saw (its clock, a signal), and a save or a stop that one process of a multi-host
+        run makes alone waits forever on the others."""
+        every = self.cfg.checkpoint.every_minutes
+        late = every > 0 and time.time() - self.last_save_time >= 60.0 * every
+        stop, late = sharding.any_process(self.stop.requested, late)
+        self.stop.requested |= stop  # a stop on one process stops them all
+        return late
 
     def loop(self, progress: bool) -> None:
         """Chunks until ``cfg.steps`` or a stop; a stop saves, logs its step and raises
@@ -363,7 +368,7 @@ class Run:
                         restart_rate(bar, self.step)
                         first_log_compiles = False
                     bar.set_postfix(postfix)
-                if self._due(logged):
+                if self._due(logged, self._agree()):
                     self.save_checkpoint()
             if self.stop.requested:
                 bar.close()
