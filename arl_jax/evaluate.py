@@ -252,7 +252,7 @@ def _heatmap(trainer, state, path: Path, step: int, seeds: np.ndarray) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from arl_jax.plot import mark_maze
+    from arl_jax.report.figures import mark_maze
 
     probe, grid = trainer.env.probe_states()
     keys = jax.random.split(jax.random.PRNGKey(1), state.counters.env_steps.shape[0])

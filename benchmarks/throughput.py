@@ -127,7 +127,8 @@ class PythonLoop:
 
     def __init__(self, cfg: config_lib.Config):
         trainer = Trainer(cfg)
-        self.step = jax.jit(trainer.step, donate_argnums=0)
+        # A chunk of one step: the step as the chunk runs it (one SAC update, of the acting role).
+        self.step = jax.jit(lambda s: chunk_lib.one_step(trainer, s), donate_argnums=0)
         every = trainer.init_all()
         states = [jax.tree.map(lambda x, i=i: x[i], every) for i in range(cfg.seeds)]
         del every

@@ -85,6 +85,7 @@ def test_four_devices_equal_one_and_resume_on_one(tmp_path):
     assert_rows_close(metric_rows(resumed / "metrics.jsonl"), metric_rows(four / "metrics.jsonl"))
 
 
+@pytest.mark.heavy  # three JAX processes on two cores (about 1-4 minutes): run after the default suite
 def test_two_processes_equal_one_process_on_two_devices(tmp_path):
     """A multi-host run from the command line: two processes on localhost, one CPU device each
     (jax.distributed, gloo collectives), one seed each, write the same metrics as one process whose
