@@ -1,5 +1,5 @@
-"""Shared by the tests: a one-seed trainer on the tiny config stepped one step at a time, and a run
-directory's metric rows."""
+"""Shared by the tests: a one-seed trainer on the tiny config stepped one step at a time (as a run's
+chunk steps), and a run directory's metric rows."""
 
 import json
 
@@ -7,6 +7,7 @@ import jax
 import numpy as np
 
 from arl_jax import config as config_lib
+from arl_jax.algorithm import chunk as chunk_lib
 from arl_jax.algorithm.trainer import Trainer
 
 T_RESET, T_FORWARD = 5, 7
@@ -27,7 +28,9 @@ def make(method="ours", *overrides, warmup=10000, env=None):
         ],
     )
     trainer = Trainer(cfg, env)
-    return trainer, jax.jit(trainer.step), trainer.init(jax.random.PRNGKey(0))
+    # The step as a run's chunk runs it (its role layout); test_trainer checks it against the plain step.
+    step = jax.jit(lambda state: chunk_lib.one_step(trainer, state))
+    return trainer, step, trainer.init(jax.random.PRNGKey(0))
 
 
 def run_steps(step, state, n):
