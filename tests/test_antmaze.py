@@ -130,6 +130,7 @@ def test_mjx_matches_c_mujoco_over_the_first_steps():
     assert worst < 0.03
 
 
+@pytest.mark.heavy  # two solver settings compiled (about 40 s on two cores): run after the default suite
 def test_one_line_search_step_does_what_four_did():
     """From states of random walking (most in contact), the ant's one warm-started line-search step
     is as close to C MuJoCo's converged solve (100 iterations, 50 line-search steps) over an env

@@ -111,6 +111,7 @@ def test_the_pose_solver_lands_on_the_converged_answer_at_the_joint_limits():
     assert error.mean() < 1e-4 and error.max() < 1e-2
 
 
+@pytest.mark.heavy  # two solver settings compiled (about 35 s on two cores): run after the default suite
 def test_the_turns_two_line_search_steps_do_what_four_did():
     """With the fingertips pressing on the valve's prongs, MJX's third and fourth line-search steps
     change an env step (20 physics steps of 5 ms) by well under the turn's tolerance (1e-3 rad,

@@ -75,6 +75,7 @@ def registered(monkeypatch):
     monkeypatch.setitem(envs._REGISTRY, "slider", Slider)
 
 
+@pytest.mark.heavy  # a new env compiled end to end (about 90 s on two cores): run after the default suite
 def test_a_new_env_is_one_class_and_one_registry_line(registered, tmp_path):
     assert "slider" in envs.names()
     check_contract(envs.make("slider"), "slider", (2, 1, 50, 0.04))

@@ -10,6 +10,7 @@ import sys
 import time
 
 import jax
+import pytest
 
 from arl_jax import plot, train
 from arl_jax.run.run_dir import RunDirectory
@@ -37,6 +38,7 @@ def _wait_for(proc, condition):
         time.sleep(0.05)
 
 
+@pytest.mark.heavy  # two runs at once (about 55 s on two cores): run after the default suite
 def test_a_second_run_or_resume_is_refused_while_the_first_runs_and_plot_reads_it(tmp_path, capsys):
     run = tmp_path / "same"
     first = _start(run, "--steps", "600")

@@ -84,6 +84,7 @@ def tiny_cfg():
     return config_lib.load("tiny")
 
 
+@pytest.mark.heavy  # a run compiled and resumed (about 40 s on two cores): run after the default suite
 def test_chunk_compiles_once(tiny_cfg):
     trainer = Trainer(tiny_cfg)
 
