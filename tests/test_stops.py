@@ -1,5 +1,6 @@
 """Stops and faults before, during and after training: what is left behind and what is said."""
 
+import logging
 import os
 import signal
 import subprocess
@@ -45,7 +46,7 @@ def test_a_rejected_run_leaves_nothing_behind_and_keeps_what_was_there(tmp_path,
     assert [p.name for p in mine.iterdir()] == ["notes.txt"]
 
 
-def test_a_run_killed_before_its_first_chunk_can_be_started_again_in_its_folder(tmp_path, capsys):
+def test_a_run_killed_before_its_first_chunk_can_be_started_again_in_its_folder(tmp_path, capsys, caplog):
     run = tmp_path / "run"
     assert train.main([*TINY, "--out", str(run)]) == 0
     # What a kill -9 during the first compile leaves: the config and the step-0 rows, no checkpoint.
@@ -60,9 +61,12 @@ def test_a_run_killed_before_its_first_chunk_can_be_started_again_in_its_folder(
     before = {p.name: (p.stat().st_mtime_ns, p.stat().st_size) for p in run.iterdir()}
     assert train.main([*TINY, "--out", str(run)]) == 2
     assert "already holds a run" in capsys.readouterr().err
-    assert train.main(["--resume", str(run), "--no-progress"]) == 0
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        assert train.main(["--resume", str(run), "--no-progress"]) == 0
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and "has trained all its 400 steps: nothing to do" in err[0], err
+    assert not caplog.records, [r.getMessage() for r in caplog.records]  # Orbax's absl warnings too
     assert {p.name: (p.stat().st_mtime_ns, p.stat().st_size) for p in run.iterdir()} == before
 
 

@@ -150,11 +150,13 @@ def tree_nbytes(tree) -> int:
 
 
 def manager(run_dir: str | Path, keep: int, read_only: bool = False) -> ocp.CheckpointManager:
-    options = ocp.CheckpointManagerOptions(
-        max_to_keep=keep, create=not read_only, enable_async_checkpointing=False, read_only=read_only
-    )
     sharding.barrier()  # Orbax syncs the processes over gloo here: all arrive first
-    return ocp.CheckpointManager(Path(run_dir).resolve() / "checkpoints", options=options)
+    # A read-only manager logs three absl warnings about the options it overrides: noise to a reader.
+    with _logging_off() if read_only else contextlib.nullcontext():
+        options = ocp.CheckpointManagerOptions(
+            max_to_keep=keep, create=not read_only, enable_async_checkpointing=False, read_only=read_only
+        )
+        return ocp.CheckpointManager(Path(run_dir).resolve() / "checkpoints", options=options)
 
 
 def save(mngr: ocp.CheckpointManager, step: int, state, meta: dict, include_buffers: bool) -> None:
