@@ -1,4 +1,5 @@
-"""Algorithm 1 as one pure, vmapped step: the TrainState and the step (``trainer``), each method's
-curriculum rule (``curriculum``), the replay buffers and relabeling (``buffer``), evaluation
-rollouts (``rollout``), and seeds spread over devices (``sharding``). Imports the learners, never
-the run around it."""
+"""Algorithm 1 as one pure step of one seed (``step``), scanned and vmapped by the chunk runner
+(``chunk``) over the program's seeds (``trainer``); each method's curriculum rule (``curriculum``),
+the replay buffers and relabeling (``buffer``), evaluation and its rollouts (``evaluation``,
+``rollout``), and seeds spread over devices (``sharding``). Imports the learners, never the run
+around it."""
