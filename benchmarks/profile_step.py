@@ -154,11 +154,6 @@ def main(argv=None) -> int:
         stat_names.update(stats.keys())
         if _key(op) not in by_key:
             unknown[op] += 1
-            # A kernel the program's text does not name may still carry its op_name path.
-            for field in ("tf_op", "long_name", "name"):
-                if field in stats and (found := stage_of_op_name(str(stats[field]), scopes.NAMES)):
-                    stage = f"{found} (by {field})"
-                    break
         time_ns[stage] += duration
         written[stage] += out_bytes
         read[stage] += in_bytes

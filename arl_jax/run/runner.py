@@ -368,7 +368,8 @@ class Run:
                         restart_rate(bar, self.step)
                         first_log_compiles = False
                     bar.set_postfix(postfix)
-                if self._due(logged, self._agree()):
+                late = self._agree()  # every chunk: it also shares any process's stop
+                if self._due(logged, late):
                     self.save_checkpoint()
             if self.stop.requested:
                 bar.close()
