@@ -12,6 +12,9 @@ batch, so that the other steps copy nothing; the layouts it was chosen over:
 benchmarks/RESULTS.md). How often a role changes is set by ``--switch-every``: the default, 470
 steps, is half a cycle of ours on maze2d_1way at the paper's settings (500-step trials, reset
 phases of 440 steps a trial on average after 200k steps, results/h200_2026-12-21_table2/t2_1way).
+And a layout not built, timed the same way (``rnd_or_disc_update_swap_when_switched``): RND's
+predictor and C in one padded slot, one of the two updates a seed a step; against the sum of
+``rnd_update`` and ``disc_update`` it bounds what that layout could save.
 
     python benchmarks/breakdown.py --env maze2d_1way --seeds 10
 
@@ -28,6 +31,7 @@ import sys
 
 import jax
 import jax.numpy as jnp
+import optax
 from throughput import donated_cost  # beside this script
 
 from arl_jax import config as config_lib
@@ -35,6 +39,7 @@ from arl_jax.algorithm import buffer as buffer_lib
 from arl_jax.algorithm import chunk as chunk_lib
 from arl_jax.algorithm.chunk import RoleSlots
 from arl_jax.algorithm.trainer import Trainer
+from arl_jax.learners.networks import MLP
 from arl_jax.learners.sac import Transition
 from arl_jax.run.host import compile_and_time, median, versions
 
@@ -120,6 +125,10 @@ def parts(trainer: Trainer, state, switch_every: int = SWITCH_EVERY) -> tuple[di
             swap_when_switched(trainer, switch_every),
             (RoleSlots(state.forward, state.reset, jnp.bool_(True)), key),
         ),
+        # A layout not built: RND's predictor and C in one padded network and slot, so that each
+        # seed computes one of the two updates a step. Its time against rnd_update + disc_update is
+        # the most that layout could save.
+        "rnd_or_disc_update_swap_when_switched": rnd_or_disc_slot(trainer, state, switch_every),
     }
     return alternatives, {
         "sac_update": (v(sac), (state.forward, key)),
@@ -157,6 +166,44 @@ def swap_when_switched(trainer: Trainer, switch_every: int):
         return jax.vmap(one_seed)(slots, keys[:, 0]), keys[:, 1]
 
     return step
+
+
+def rnd_or_disc_slot(trainer: Trainer, state, switch_every: int):
+    """RND's predictor and the discriminator as one network padded to both shapes (input: the
+    observation and the action, zeros for RND; output: RND's embedding, C reading its first unit),
+    Adam for both, in :class:`RoleSlots` traded as the SAC slots are, and one update a seed a step:
+    of RND (against its fixed target) or of C, by the seed's phase. (function, one seed's carry)."""
+    cfg, env = trainer.cfg, trainer.env
+    net = MLP(cfg.rnd.hidden_sizes, cfg.rnd.embedding_size, trainer.rnd.target.dtype)
+    optimizer = optax.adam(cfg.rnd.learning_rate)
+    params = net.init(jax.random.PRNGKey(0), jnp.zeros((1, env.observation_size + env.action_size)))
+    learner = (params, optimizer.init(params))
+
+    def one_seed(slots: RoleSlots, target_params, key):
+        k_role, k_batch, key = jax.random.split(key, 3)
+        slots = slots.acting_as(next_role(slots.acting_is_forward, k_role, switch_every))
+        is_disc, x = slots.acting_is_forward, random_batch(trainer, k_batch)
+        target = trainer.rnd.target.apply(target_params, x.obs)
+        inputs = jnp.concatenate([x.obs, jnp.where(is_disc, x.action, 0.0)], axis=-1)
+
+        def loss_fn(p):
+            out = net.apply(p, inputs)
+            novelty = jnp.mean(jnp.sum((out - target) ** 2, axis=-1))
+            success = jnp.mean(optax.sigmoid_binary_cross_entropy(out[:, 0], x.reward > 0))
+            return jnp.where(is_disc, success, novelty)
+
+        p, o = slots.acting
+        grads = jax.grad(loss_fn)(p)
+        updates, o = optimizer.update(grads, o)
+        return slots.replace(acting=(optax.apply_updates(p, updates), o))
+
+    def step(c):
+        slots, target_params, key = c
+        own = jax.vmap(jax.random.fold_in)(key, jnp.arange(key.shape[0]))
+        keys = jax.vmap(jax.random.split)(own)
+        return jax.vmap(one_seed)(slots, target_params, keys[:, 0]), target_params, keys[:, 1]
+
+    return step, (RoleSlots(learner, learner, jnp.bool_(True)), state.rnd.target_params, state.key)
 
 
 def main(argv=None) -> int:
@@ -225,10 +272,16 @@ def main(argv=None) -> int:
         print(f"{r['part']:>18} {r['step_ms']:>9.3f} {100 * r['step_ms'] / full:>7.0f}%")
     rest = full - sum(r["step_ms"] for r in rows[:-1])
     print(f"{'rest (logic, fusion)':>18} {rest:>9.3f} {100 * rest / full:>7.0f}%")
-    alone = rows[0]["step_ms"]
+    by_part = {r["part"]: r["step_ms"] for r in rows + alt_rows}
     print("\nthe acting role's SAC update with its role choice, against the update alone:")
-    for r in alt_rows:
-        print(f"{r['part']:>30} {r['step_ms']:>9.3f} ms  ({r['step_ms'] - alone:+.3f} ms)")
+    alone = by_part["sac_update"]
+    print(f"{'sac_update_swap_when_switched':>38} {by_part['sac_update_swap_when_switched']:>9.3f} ms  "
+          f"({by_part['sac_update_swap_when_switched'] - alone:+.3f} ms)")
+    both = by_part["rnd_update"] + by_part["disc_update"]
+    print("RND or C in one padded slot, against rnd_update + disc_update:")
+    print(f"{'rnd_or_disc_update_swap_when_switched':>38} "
+          f"{by_part['rnd_or_disc_update_swap_when_switched']:>9.3f} ms  "
+          f"({by_part['rnd_or_disc_update_swap_when_switched'] - both:+.3f} ms)")
     return 0
 
 
@@ -239,9 +292,9 @@ def print_costs(rows: list[dict], alt_rows: list[dict], where: str) -> None:
     for r in rows:
         print(f"{r['part']:>18} {gb(r):>8.2f} {mb(r):>8,.0f} {100 * mb(r) / mb(full):>7.0f}%")
     print(f"{'rest (logic, fusion)':>18} {'':>8} {mb(full) - sum(mb(r) for r in rows[:-1]):>8,.0f}")
-    print("\nthe acting role's SAC update with its role choice, against the update alone:")
+    print("\nthe layouts not in the step (the SAC slots against sac_update; RND or C against both):")
     for r in alt_rows:
-        print(f"{r['part']:>30} {mb(r):>8,.0f} MB  ({mb(r) - mb(rows[0]):+,.0f} MB)")
+        print(f"{r['part']:>38} {mb(r):>8,.0f} MB")
 
 
 if __name__ == "__main__":

@@ -46,6 +46,7 @@ def test_breakdown_times_every_part_and_the_role_slots(capsys):
     out = capsys.readouterr().out
     rows = {r["part"]: r for r in (json.loads(line) for line in out.splitlines() if line.startswith("{"))}
     assert {"sac_update", "env_step", "full_step", "sac_update_swap_when_switched"} <= set(rows)
+    assert "rnd_or_disc_update_swap_when_switched" in rows and "RND or C in one padded slot" in out
     assert all(r["step_ms"] > 0 and r["seeds"] == 2 for r in rows.values())
     assert "rest (logic, fusion)" in out
 

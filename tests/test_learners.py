@@ -172,3 +172,40 @@ def test_alpha_scaled_by_action_size_is_the_mazes_temperature_per_dimension():
     assert float(scaled.hyper().alpha) == pytest.approx(0.4 * 2 / 9)
     assert float(maze.hyper().alpha) == pytest.approx(0.4)
     assert scaled.target_bound() == pytest.approx((1 + 0.4 * 2 * np.log(2.0)) / 0.01)
+
+
+def test_flat_optimizers_take_the_same_steps_as_per_layer_ones():
+    """``speed.flat_optimizer`` changes only the optimizer state's layout: three updates of each
+    learner land on the per-layer optimizer's parameters (float rounding)."""
+    key = jax.random.PRNGKey(0)
+    obs = jax.random.normal(key, (64, 3))
+    action = jnp.tanh(obs[:, :2])
+    batch = Transition(obs, action, jnp.sign(obs[:, 0]), obs[::-1], jnp.zeros(64))
+    label, weight = (obs[:, 0] > 0).astype(jnp.float32), jnp.ones(64)
+    sac_cfg, small = SACConfig(hidden_sizes=(16, 16), learning_rate=1e-2), (16, 16)
+
+    def learners(flat):
+        return (
+            SAC(3, 2, sac_cfg, flat_optimizer=flat),
+            RND(3, RNDConfig(hidden_sizes=small, embedding_size=4, learning_rate=1e-2), flat_optimizer=flat),
+            Discriminator(3, 2, DiscriminatorConfig(hidden_sizes=small, learning_rate=1e-2), flat_optimizer=flat),
+        )
+
+    def three_updates(flat):
+        sac, rnd, disc = learners(flat)
+        s, r, d = sac.init(key), rnd.init(key), disc.init(key)
+        for k in jax.random.split(key, 3):
+            s = sac.update(s, batch, k)[0]
+            r = rnd.update(r, obs)[0]
+            d = disc.update(d, obs, action, label, weight)[0]
+        return (s.actor_params, s.critic_params, s.target_critic_params, r.predictor_params, d.params), s
+
+    per_layer, per_layer_sac = three_updates(False)
+    flat, flat_sac = three_updates(True)
+    initial = learners(False)[0].init(key).actor_params
+    moved = jax.tree.map(lambda a, b: float(jnp.max(jnp.abs(a - b))), per_layer[0], initial)
+    assert max(jax.tree.leaves(moved)) > 1e-3  # the updates did move the parameters
+    for a, b in zip(jax.tree.leaves(per_layer), jax.tree.leaves(flat)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    # The layout differs: one moment vector per network.
+    assert len(jax.tree.leaves(flat_sac.actor_opt_state)) < len(jax.tree.leaves(per_layer_sac.actor_opt_state))
