@@ -275,13 +275,17 @@ def main(argv=None) -> int:
     by_part = {r["part"]: r["step_ms"] for r in rows + alt_rows}
     print("\nthe acting role's SAC update with its role choice, against the update alone:")
     alone = by_part["sac_update"]
-    print(f"{'sac_update_swap_when_switched':>38} {by_part['sac_update_swap_when_switched']:>9.3f} ms  "
-          f"({by_part['sac_update_swap_when_switched'] - alone:+.3f} ms)")
+    print(
+        f"{'sac_update_swap_when_switched':>38} {by_part['sac_update_swap_when_switched']:>9.3f} ms  "
+        f"({by_part['sac_update_swap_when_switched'] - alone:+.3f} ms)"
+    )
     both = by_part["rnd_update"] + by_part["disc_update"]
     print("RND or C in one padded slot, against rnd_update + disc_update:")
-    print(f"{'rnd_or_disc_update_swap_when_switched':>38} "
-          f"{by_part['rnd_or_disc_update_swap_when_switched']:>9.3f} ms  "
-          f"({by_part['rnd_or_disc_update_swap_when_switched'] - both:+.3f} ms)")
+    print(
+        f"{'rnd_or_disc_update_swap_when_switched':>38} "
+        f"{by_part['rnd_or_disc_update_swap_when_switched']:>9.3f} ms  "
+        f"({by_part['rnd_or_disc_update_swap_when_switched'] - both:+.3f} ms)"
+    )
     return 0
 
 

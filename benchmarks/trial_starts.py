@@ -65,6 +65,7 @@ def trial(trainer, forward_params, starts, key, steps: int) -> dict:
     }
 
 
+STARTS = ("handed_over", "uniform_valid", "initial")
 FIGURES = ("start_distance", "start_speed", "won", "passed_through_goal", "closest")
 
 
@@ -119,11 +120,17 @@ def main(argv=None) -> int:
     def one_seed(reset_params, forward_params, key):
         k_initial, k_valid, k_reset, *k_trials = jax.random.split(key, 6)
         initial = jax.vmap(env.sample_initial_state)(jax.random.split(k_initial, n))
-        starts = {
-            "handed_over": reset_phase(trainer, reset_params, initial, k_reset, lengths.reset_steps),
-            "uniform_valid": jax.vmap(env.sample_valid_state)(jax.random.split(k_valid, n)),
-            "initial": initial,
-        }
+        starts = dict(
+            zip(
+                STARTS,
+                (
+                    reset_phase(trainer, reset_params, initial, k_reset, lengths.reset_steps),
+                    jax.vmap(env.sample_valid_state)(jax.random.split(k_valid, n)),
+                    initial,
+                ),
+                strict=True,
+            )
+        )
         return {
             kind: trial(trainer, forward_params, s, k, lengths.forward_steps)
             for (kind, s), k in zip(starts.items(), k_trials, strict=True)

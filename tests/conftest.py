@@ -7,12 +7,6 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")
 
-# The tests' programs are small and compile far longer than they run: LLVM's cheapest code generation
-# nearly halves the tiny config's compile on a CPU (benchmarks/RESULTS.md). Set before JAX starts, and
-# inherited by the subprocesses that tests start.
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
-
 import jax  # noqa: E402
 
 # Many tests compile the same tiny-config programs: share compilations across them.

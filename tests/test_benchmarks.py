@@ -159,3 +159,34 @@ def test_a_figure_the_metrics_do_not_give_is_named(tmp_path):
     (copy / "claims.json").write_text(json.dumps(claims))
     wrong = check_results.check(copy)
     assert len(wrong) == 1 and "the README says 0.5, the metrics give 0.77" in wrong[0], wrong
+
+
+@pytest.mark.slow  # a tiny run, then the probe's rollouts: about 90 s on two cores
+def test_trial_starts_probes_each_seeds_hand_overs_with_its_own_or_another_methods_forward_policy(
+    tmp_path, capsys
+):
+    import trial_starts
+
+    from arl_jax import train
+
+    run = tmp_path / "run"
+    argv = ["--config", "tiny", "--out", str(run), "--no-progress", "--sweep", "method=r3l,ours"]
+    assert train.main(argv) == 0
+    capsys.readouterr()
+    out = tmp_path / "probe"
+    assert trial_starts.main([str(run), "--trials", "8", "--forward-method", "ours", "--out", str(out)]) == 0
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [(r["seed"], r["method"], r["forward_method"]) for r in rows] == [
+        (0, "r3l", "ours"),
+        (1, "r3l", "ours"),
+        (2, "ours", "ours"),
+        (3, "ours", "ours"),
+    ]
+    assert [r["forward_seed_index"] for r in rows] == [2, 3, 2, 3]
+    for r in rows:
+        # The reset policy's T_reset steps moved the ball from where the initial states lie.
+        assert r["handed_over/start_distance"] != r["initial/start_distance"]
+        assert all(0.0 <= r[f"{s}/won"] <= r[f"{s}/passed_through_goal"] <= 1.0 for s in trial_starts.STARTS)
+    with pytest.raises(SystemExit):
+        trial_starts.main([str(run), "--forward-method", "lnt"])
+    assert "that run's methods are r3l, ours" in capsys.readouterr().err

@@ -182,13 +182,16 @@ def test_flat_optimizers_take_the_same_steps_as_per_layer_ones():
     action = jnp.tanh(obs[:, :2])
     batch = Transition(obs, action, jnp.sign(obs[:, 0]), obs[::-1], jnp.zeros(64))
     label, weight = (obs[:, 0] > 0).astype(jnp.float32), jnp.ones(64)
-    sac_cfg, small = SACConfig(hidden_sizes=(16, 16), learning_rate=1e-2), (16, 16)
+    small = (16, 16)
+    sac_cfg = SACConfig(hidden_sizes=small, learning_rate=1e-2)
+    rnd_cfg = RNDConfig(hidden_sizes=small, embedding_size=4, learning_rate=1e-2)
+    disc_cfg = DiscriminatorConfig(hidden_sizes=small, learning_rate=1e-2)
 
     def learners(flat):
         return (
             SAC(3, 2, sac_cfg, flat_optimizer=flat),
-            RND(3, RNDConfig(hidden_sizes=small, embedding_size=4, learning_rate=1e-2), flat_optimizer=flat),
-            Discriminator(3, 2, DiscriminatorConfig(hidden_sizes=small, learning_rate=1e-2), flat_optimizer=flat),
+            RND(3, rnd_cfg, flat_optimizer=flat),
+            Discriminator(3, 2, disc_cfg, flat_optimizer=flat),
         )
 
     def three_updates(flat):
@@ -205,7 +208,8 @@ def test_flat_optimizers_take_the_same_steps_as_per_layer_ones():
     initial = learners(False)[0].init(key).actor_params
     moved = jax.tree.map(lambda a, b: float(jnp.max(jnp.abs(a - b))), per_layer[0], initial)
     assert max(jax.tree.leaves(moved)) > 1e-3  # the updates did move the parameters
-    for a, b in zip(jax.tree.leaves(per_layer), jax.tree.leaves(flat)):
+    for a, b in zip(jax.tree.leaves(per_layer), jax.tree.leaves(flat), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
     # The layout differs: one moment vector per network.
-    assert len(jax.tree.leaves(flat_sac.actor_opt_state)) < len(jax.tree.leaves(per_layer_sac.actor_opt_state))
+    leaves = [len(jax.tree.leaves(s.actor_opt_state)) for s in (flat_sac, per_layer_sac)]
+    assert leaves[0] < leaves[1]

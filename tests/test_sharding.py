@@ -67,7 +67,7 @@ def test_four_devices_equal_one_and_resume_on_one(tmp_path):
     )
     env = {
         **os.environ,
-        "XLA_FLAGS": os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4",  # conftest's too
+        "XLA_FLAGS": "--xla_force_host_platform_device_count=4",
         "JAX_PLATFORMS": "cpu",
         "JAX_COMPILATION_CACHE_DIR": jax.config.jax_compilation_cache_dir,  # as conftest's
     }
@@ -132,7 +132,7 @@ def test_two_processes_equal_one_process_on_two_devices(tmp_path):
     ]
     one = subprocess.run(
         run + ["--out", str(tmp_path / "one")],
-        env={**env, "XLA_FLAGS": env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"},
+        env={**env, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"},
         capture_output=True,
         text=True,
     )
