@@ -189,10 +189,6 @@ class SpeedConfig:
     """Storage dtype of Adam's first moment (the SAC learners' and RND's): float32, or bfloat16
     (half its bytes read and written a step; changes the floats, so a default only with learning
     evidence). Its measured effect: benchmarks/RESULTS.md."""
-    flat_optimizer: bool = False
-    """Each optimizer over its network's parameters as one flat vector (``optax.flatten``): one
-    elementwise update a network, not one a layer; the same arithmetic. Its measured effect:
-    benchmarks/RESULTS.md."""
     devices: int | None = None
     """Devices to spread the seeds over (a `seed` mesh axis); unset: as many of the visible devices
     as divide the seed count evenly."""

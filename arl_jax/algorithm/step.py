@@ -205,7 +205,6 @@ class Algorithm:
         obs_size, act_size = self.env.observation_size, self.env.action_size
         dtype = jnp.dtype(concrete_dtype(cfg.speed.compute_dtype, jax.default_backend()))
         moments = jnp.dtype(cfg.speed.moment_dtype)
-        flat = cfg.speed.flat_optimizer
         # Algorithm 1's trials never end in a terminal, so the forward critic is standard SAC's;
         # the first-success trial's terminal at the goal would make avoiding it pay alpha * H per step.
         self.fixed_length_trials = cfg.curriculum.trial_end == "horizon"
@@ -216,25 +215,18 @@ class Algorithm:
             dtype,
             entropy_backup=self.fixed_length_trials,
             moment_dtype=moments,
-            flat_optimizer=flat,
         )
         plain = self.methods.rules[0].plain_reset_critic
         self.reset_sac = SAC(
-            obs_size,
-            act_size,
-            cfg.reset,
-            dtype,
-            entropy_backup=not plain,
-            moment_dtype=moments,
-            flat_optimizer=flat,
+            obs_size, act_size, cfg.reset, dtype, entropy_backup=not plain, moment_dtype=moments
         )
         # Where the program's methods disagree (LNT beside others), each seed's reset critic keeps or
         # drops the entropy term by its own method.
         self.mixed_reset_critics = cfg.reset.entropy_backup is None and self.methods.mixes(
             lambda r: r.plain_reset_critic
         )
-        self.rnd = RND(obs_size, cfg.rnd, dtype, moments, flat)
-        self.disc = Discriminator(obs_size, act_size, cfg.disc, dtype, flat)
+        self.rnd = RND(obs_size, cfg.rnd, dtype, moments)
+        self.disc = Discriminator(obs_size, act_size, cfg.disc, dtype)
 
     def init(self, key: jax.Array, lambda1=None, lambda2=None, method=0) -> TrainState:
         """A fresh TrainState for one seed (of the program's first method unless ``method``)."""

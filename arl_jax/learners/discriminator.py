@@ -21,22 +21,12 @@ class DiscriminatorState:
 class Discriminator:
     """Binary cross-entropy on relabeled forward transitions, optimised with RMSprop."""
 
-    def __init__(
-        self,
-        obs_size: int,
-        action_size: int,
-        cfg: DiscriminatorConfig,
-        dtype=jnp.float32,
-        flat_optimizer: bool = False,
-    ):
-        """``flat_optimizer``: RMSprop over the parameters as one vector (``optax.flatten``)."""
+    def __init__(self, obs_size: int, action_size: int, cfg: DiscriminatorConfig, dtype=jnp.float32):
         self.cfg = cfg
         self.obs_size = obs_size
         self.action_size = action_size
         self.net = StateActionScore(cfg.hidden_sizes, dtype)
         self.optimizer = optax.rmsprop(cfg.learning_rate)
-        if flat_optimizer:
-            self.optimizer = optax.flatten(self.optimizer)
 
     def init(self, key: jax.Array) -> DiscriminatorState:
         params = self.net.init(key, jnp.zeros((1, self.obs_size)), jnp.zeros((1, self.action_size)))

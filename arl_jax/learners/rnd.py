@@ -54,22 +54,12 @@ class RND:
     """Bonus ||f_hat(s) - f(s)||^2; the reward divides it by the standard deviation of the bonuses
     recorded (cfg.reward_scale: over the recent ones, over all, or not at all)."""
 
-    def __init__(
-        self,
-        obs_size: int,
-        cfg: RNDConfig,
-        dtype=jnp.float32,
-        moment_dtype=jnp.float32,
-        flat_optimizer: bool = False,
-    ):
-        """``flat_optimizer``: Adam over the predictor's parameters as one vector (``optax.flatten``)."""
+    def __init__(self, obs_size: int, cfg: RNDConfig, dtype=jnp.float32, moment_dtype=jnp.float32):
         self.cfg = cfg
         self.obs_size = obs_size
         self.target = MLP(cfg.hidden_sizes, cfg.embedding_size, dtype)
         self.predictor = MLP(cfg.hidden_sizes, cfg.embedding_size, dtype)
         self.optimizer = optax.adam(cfg.learning_rate, mu_dtype=moment_dtype)
-        if flat_optimizer:
-            self.optimizer = optax.flatten(self.optimizer)
 
     def init(self, key: jax.Array) -> RNDState:
         key_target, key_predictor = jax.random.split(key)

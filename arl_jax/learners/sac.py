@@ -58,11 +58,9 @@ class SAC:
         dtype=jnp.float32,
         entropy_backup: bool = True,
         moment_dtype=jnp.float32,
-        flat_optimizer: bool = False,
     ):
         """``entropy_backup`` applies where ``cfg.entropy_backup`` is unset (the caller's default);
-        ``moment_dtype`` stores Adam's first moment; ``flat_optimizer`` runs Adam over each network's
-        parameters as one vector (``optax.flatten``: the same arithmetic, another layout)."""
+        ``moment_dtype`` stores Adam's first moment."""
         self.cfg = cfg
         self.dtype = dtype
         self.entropy_backup = entropy_backup if cfg.entropy_backup is None else cfg.entropy_backup
@@ -73,8 +71,6 @@ class SAC:
         self.critic = TwinCritic(cfg.hidden_sizes, dtype)
         # Adam's moments here; the learning rate is applied in update, so it may be a traced value.
         self.optimizer = optax.scale_by_adam(b1=cfg.adam_b1, b2=cfg.adam_b2, mu_dtype=moment_dtype)
-        if flat_optimizer:
-            self.optimizer = optax.flatten(self.optimizer)
 
     def hyper(self) -> SACHyper:
         cfg = self.cfg

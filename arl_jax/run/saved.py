@@ -23,7 +23,6 @@ SHAPE_KEYS = (
     "disc.hidden_sizes",
     "method",
     "sweep_method",
-    "speed.flat_optimizer",  # the optimizers' states are laid out by it
 )
 
 
