@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from stepping import T_FORWARD, T_RESET, make, run_steps
 
+from arl_jax import config as config_lib
 from arl_jax.algorithm.curriculum import RULES, Rule
 from arl_jax.algorithm.trainer import RESET
 
@@ -69,19 +70,49 @@ def test_r3l_resets_for_exactly_t_reset_steps_whatever_c_says(program):
     assert int(state.counters.manual_resets) == 2  # both trials failed from the far start
 
 
-def test_lnt_aborts_early_without_a_manual_reset():
-    # q_min above any reset value: every forward phase aborts before its second action.
-    trainer, step, state = make("lnt", "lnt.q_min=1e9", warmup=0)
-    state, m = run_steps(step, state, 8)
+@pytest.fixture(scope="module")
+def lnt_program():
+    """One compiled LNT step without a warm-up (so that its abort check acts); each test sets the reset
+    critic's value. No batch fills within these tests' few steps, so nothing is updated."""
+    return make("lnt", warmup=0)
+
+
+def with_constant_reset_q(state, value):
+    """Make both reset critics Q_reset(s, a) = ``value`` everywhere: zero their last layer, set its bias."""
+    params = jax.tree.map(lambda x: x, state.reset.critic_params)
+    inner = params["params"]["VmapMLP_0"]
+    last = sorted(inner, key=lambda name: int(name.split("_")[1]))[-1]
+    inner[last] = {
+        "kernel": jnp.zeros_like(inner[last]["kernel"]),
+        "bias": jnp.full_like(inner[last]["bias"], value),
+    }
+    return state.replace(reset=state.reset.replace(critic_params=params))
+
+
+def test_lnt_aborts_early_without_a_manual_reset(lnt_program):
+    # A reset value below q_min everywhere: every forward phase aborts before its second action.
+    trainer, step, state = lnt_program
+    state, m = run_steps(step, with_constant_reset_q(state, -1e9), 8)
     np.testing.assert_array_equal(m["curriculum/forward_fraction"], [1, 0] * 4)
     np.testing.assert_array_equal(m["curriculum/abort"][1::2], 1)
     assert int(state.counters.trials) == 4 and int(state.counters.manual_resets) == 0
 
 
-def test_lnt_resets_manually_when_the_reset_policy_does_not_return():
-    trainer, step, state = make("lnt", "lnt.q_min=-1e9")
-    # A forward phase that ended at the goal, far from the initial region.
-    state = state.replace(env=trainer.env.at_rest(trainer.env.goal_xy))
+def test_lnt_aborts_below_the_configured_q_min_or_the_derived_one():
+    set_here = config_lib.load("tiny", ["method=lnt", "lnt.q_min=2.5"])
+    assert RULES["lnt"].abort_threshold(set_here, T_RESET) == 2.5
+    derived = config_lib.load("tiny", ["method=lnt"])
+    never_back = sum(derived.reset.discount**t for t in range(T_RESET))
+    assert RULES["lnt"].abort_threshold(derived, T_RESET) == pytest.approx(
+        -(1 - derived.lnt.safety) * never_back
+    )
+
+
+def test_lnt_resets_manually_when_the_reset_policy_does_not_return(lnt_program):
+    trainer, step, state = lnt_program
+    # A forward phase that ended at the goal, far from the initial region; a reset value above q_min
+    # everywhere, so that no trial aborts.
+    state = with_constant_reset_q(state, 1e9).replace(env=trainer.env.at_rest(trainer.env.goal_xy))
     state, m = run_steps(step, state, T_RESET + 1)
     np.testing.assert_array_equal(m["curriculum/forward_fraction"], [0] * T_RESET + [1])
     np.testing.assert_array_equal(m["reset/reward"][:T_RESET], -1)  # not home: in region - 1
