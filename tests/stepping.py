@@ -4,6 +4,7 @@ chunk steps), and a run directory's metric rows."""
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from arl_jax import config as config_lib
@@ -31,6 +32,19 @@ def make(method="ours", *overrides, warmup=10000, env=None):
     # The step as a run's chunk runs it (its role layout); test_trainer checks it against the plain step.
     step = jax.jit(lambda state: chunk_lib.one_step(trainer, state))
     return trainer, step, trainer.init(jax.random.PRNGKey(0))
+
+
+def constant_output(params, value):
+    """A copy of one MLP's parameters (the Flax tree of a module holding one MLP, vmapped or not) that
+    outputs ``value`` everywhere: its last layer's kernel zeroed and its bias set."""
+    params = jax.tree.map(lambda x: x, params)
+    (inner,) = params["params"].values()
+    last = max(inner, key=lambda name: int(name.split("_")[1]))
+    inner[last] = {
+        "kernel": jnp.zeros_like(inner[last]["kernel"]),
+        "bias": jnp.full_like(inner[last]["bias"], value),
+    }
+    return params
 
 
 def run_steps(step, state, n):

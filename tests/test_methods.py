@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from stepping import T_FORWARD, T_RESET, make, run_steps
+from stepping import T_FORWARD, T_RESET, constant_output, make, run_steps
 
 from arl_jax import config as config_lib
 from arl_jax.algorithm.curriculum import RULES, Rule
@@ -78,15 +78,9 @@ def lnt_program():
 
 
 def with_constant_reset_q(state, value):
-    """Make both reset critics Q_reset(s, a) = ``value`` everywhere: zero their last layer, set its bias."""
-    params = jax.tree.map(lambda x: x, state.reset.critic_params)
-    inner = params["params"]["VmapMLP_0"]
-    last = sorted(inner, key=lambda name: int(name.split("_")[1]))[-1]
-    inner[last] = {
-        "kernel": jnp.zeros_like(inner[last]["kernel"]),
-        "bias": jnp.full_like(inner[last]["bias"], value),
-    }
-    return state.replace(reset=state.reset.replace(critic_params=params))
+    """Make both reset critics Q_reset(s, a) = ``value`` everywhere."""
+    critic_params = constant_output(state.reset.critic_params, value)
+    return state.replace(reset=state.reset.replace(critic_params=critic_params))
 
 
 def test_lnt_aborts_early_without_a_manual_reset(lnt_program):

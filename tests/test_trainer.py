@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from stepping import T_FORWARD, T_RESET, make, run_steps
+from stepping import T_FORWARD, T_RESET, constant_output, make, run_steps
 
 from arl_jax import config as config_lib
 from arl_jax.algorithm import buffer as buffer_lib
@@ -14,15 +14,8 @@ from arl_jax.algorithm.trainer import FORWARD, RESET, Trainer
 
 
 def with_constant_disc(state, logit):
-    """Make C(s, a) = sigmoid(logit) everywhere: zero the last layer, set its bias."""
-    params = jax.tree.map(lambda x: x, state.disc.params)
-    inner = params["params"]["MLP_0"]
-    last = sorted(inner, key=lambda name: int(name.split("_")[1]))[-1]
-    inner[last] = {
-        "kernel": jnp.zeros_like(inner[last]["kernel"]),
-        "bias": jnp.full_like(inner[last]["bias"], logit),
-    }
-    return state.replace(disc=state.disc.replace(params=params))
+    """Make C(s, a) = sigmoid(logit) everywhere."""
+    return state.replace(disc=state.disc.replace(params=constant_output(state.disc.params, logit)))
 
 
 @pytest.fixture(scope="module")
