@@ -35,6 +35,26 @@ def test_a_stop_before_training_saves_nothing_says_so_and_leaves_no_run(tmp_path
     assert train.main([*TINY, "--out", str(run)]) == 0  # the same --out, with nothing to delete by hand
 
 
+def test_a_signal_handler_builds_nothing_that_can_fail_where_it_lands(monkeypatch, capsys):
+    """A handler runs inside whatever code it interrupts; tqdm's lazily built write lock (an import
+    and a semaphore) once failed there, in a gc callback during a compile, and printed a traceback."""
+    from tqdm import tqdm
+    from tqdm.std import TqdmDefaultWriteLock
+
+    from arl_jax.run.stops import StopRequest
+
+    monkeypatch.delattr(tqdm, "_lock", raising=False)  # as in a fresh process before the first bar
+
+    def fails(self):
+        raise RuntimeError("built inside a signal handler")
+
+    with StopRequest() as stop:
+        monkeypatch.setattr(TqdmDefaultWriteLock, "__init__", fails)
+        stop.training = True
+        stop._handle(signal.SIGINT, None)
+    assert stop.requested and "Ctrl-C: stopping after the chunk in flight" in capsys.readouterr().err
+
+
 def test_a_rejected_run_leaves_nothing_behind_and_keeps_what_was_there(tmp_path, capsys):
     run = tmp_path / "run"
     assert train.main([*TINY, "--steps", "450", "--out", str(run)]) == 2  # not a multiple of the chunk

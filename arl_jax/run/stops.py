@@ -90,6 +90,9 @@ class StopRequest:
         raise Stopped(signum)
 
     def __enter__(self):
+        # tqdm builds its write lock on first use, importing multiprocessing and making a semaphore;
+        # in a handler, which can run inside any code (an import, a gc callback), that has failed.
+        tqdm.get_lock()
         for sig in (signal.SIGINT, signal.SIGTERM):
             self.previous[sig] = signal.signal(sig, self._handle)
         return self
