@@ -47,6 +47,9 @@ _REGISTRY: dict[str, Callable[..., Env]] = {
     "antmaze_4way": lambda o=None: AntMaze("4way_long", name="antmaze_4way", options=o),
     "dclaw_pose": DClawPose,
     "dclaw_turn": DClawTurn,
+    # The paper's words for the turn's start ("from randomly initialized orientations"), where
+    # ROBEL's DClawTurnFixed-v0 (dclaw_turn) starts the valve at 0, the farthest from the goal.
+    "dclaw_turn_any_start": lambda o=None: DClawTurn(o, initial="any", name="dclaw_turn_any_start"),
 }
 
 

@@ -276,8 +276,12 @@ class DClawTurn(_Claw):
     Time step: 0.1 s (20 physics steps of 5 ms; on a GPU through MuJoCo Warp). Episode horizon:
       40 steps.
     ``sample_valid_state``: valve angle uniform in [-pi, pi), the claw at its reset pose, at rest.
-      ``sample_initial_state``: valve at 0, claw at the reset pose. ``in_initial_region``: the
-      valve within 0.1 rad of 0. ``goal_distance``: the valve's angle from its goal, rad.
+      ``sample_initial_state`` with ``initial="zero"`` (ROBEL's DClawTurnFixed-v0): valve at 0, claw
+      at the reset pose; ``in_initial_region``: the valve within 0.1 rad of 0. With
+      ``initial="any"`` (the paper's "from randomly initialized orientations"): the valve uniform
+      in [-pi, pi), as ``sample_valid_state``; ``in_initial_region``: the claw's mean absolute
+      error to the reset pose below 10 degrees, the valve anywhere. ``goal_distance``: the valve's
+      angle from its goal, rad.
     Contacts: the fingertip links against the prongs and hub only. State: ``EnvState.data``
       (qpos [10]: claw joints then the valve angle, unwrapped; qvel [10]) and ``EnvState.obs``.
       The env never resets itself.
@@ -292,8 +296,11 @@ class DClawTurn(_Claw):
     contacts = tuple(FRICTION)
     gpu_physics = PhysicsOptions(impl="warp")  # MuJoCo Warp: 1.3x faster (benchmarks/RESULTS.md)
 
-    def __init__(self, options: PhysicsOptions | None = None):
+    def __init__(self, options: PhysicsOptions | None = None, initial: str = "zero", name: str = "dclaw_turn"):
+        if initial not in ("zero", "any"):
+            raise ValueError(f"initial must be 'zero' or 'any', not {initial!r}")
         super().__init__(claw_xml(valve=True, contacts=self._chosen_contacts(options)), options)
+        self.initial, self.name = initial, name
 
     def valve_angle(self, state: EnvState) -> jax.Array:
         return jnp.arctan2(state.obs[..., 10], state.obs[..., 9])
@@ -313,6 +320,8 @@ class DClawTurn(_Claw):
         return jnp.abs(state.obs[..., 20])
 
     def in_initial_region(self, state: EnvState) -> jax.Array:
+        if self.initial == "any":
+            return jnp.mean(jnp.abs(state.obs[..., :9] - jnp.asarray(RESET_POSE)), axis=-1) < POSE_TOLERANCE
         return jnp.abs(wrap(self.valve_angle(state))) < VALVE_TOLERANCE
 
     def sample_valid_state(self, key: jax.Array) -> EnvState:
@@ -320,6 +329,8 @@ class DClawTurn(_Claw):
         return self.claw_state(jnp.asarray(RESET_POSE), angle)
 
     def sample_initial_state(self, key: jax.Array) -> EnvState:
+        if self.initial == "any":
+            return self.sample_valid_state(key)
         return self.claw_state(jnp.asarray(RESET_POSE), jnp.float32(0.0))
 
     def probe_states(self, resolution: int = 36) -> tuple[EnvState, dict]:

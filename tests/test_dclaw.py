@@ -43,6 +43,25 @@ def test_the_task_starts_at_rest_in_the_reset_pose(env):
     assert not bool(env.success(state)) and bool(env.in_initial_region(state))
 
 
+def test_the_any_start_turn_starts_the_valve_anywhere_and_counts_only_the_claw_as_home():
+    """dclaw_turn_any_start: the paper's "from randomly initialized orientations"; dclaw_turn keeps
+    ROBEL's valve at 0. Both are the same task from the same valid states."""
+    anywhere = envs.make("dclaw_turn_any_start")
+    keys = jax.random.split(jax.random.PRNGKey(3), 2000)
+    starts = jax.vmap(anywhere.sample_initial_state)(keys)
+    angles = np.asarray(anywhere.valve_angle(starts))
+    assert np.histogram(angles, bins=4, range=(-math.pi, math.pi))[0].min() > 400  # uniform quarters
+    np.testing.assert_allclose(starts.obs[:, :9], np.broadcast_to(RESET_POSE, (2000, 9)), atol=1e-6)
+    assert bool(anywhere.in_initial_region(starts).all())  # the valve's angle is not part of home
+    assert float(TURN.in_initial_region(starts).mean()) < 0.1  # where dclaw_turn asks for the valve at 0
+    bent = anywhere.claw_state(jnp.asarray(RESET_POSE) + math.radians(11), jnp.float32(0.0))
+    assert not bool(anywhere.in_initial_region(bent)) and bool(TURN.in_initial_region(bent))
+    valid = jax.vmap(anywhere.sample_valid_state)(keys)
+    np.testing.assert_array_equal(valid.obs, jax.vmap(TURN.sample_valid_state)(keys).obs)
+    with pytest.raises(ValueError, match="initial must be"):
+        envs.dclaw.DClawTurn(initial="random")
+
+
 def test_pose_valid_states_and_success():
     valid = jax.vmap(POSE.sample_valid_state)(jax.random.split(jax.random.PRNGKey(2), 2000))
     q = np.asarray(valid.obs[:, :9])
