@@ -100,6 +100,7 @@ def test_gpu_kernels_compiles_the_training_chunk_for_a_given_device_and_counts_e
         assert stages[stage] > 0, stage
 
 
+@pytest.mark.heavy  # 100 controller and random episodes (about 30 s on two cores): after the default suite
 def test_maze_scale_drives_the_ball_to_the_goal_and_says_how_long_it_took(capsys):
     assert maze_scale.main(["--env", "maze2d_1way", "--episodes", "100"]) == 0
     (row,) = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]

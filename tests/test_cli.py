@@ -9,10 +9,19 @@ from arl_jax import config as config_lib
 from arl_jax import train
 
 
-def test_cli_runs_the_tiny_config_and_writes_the_run_directory(tmp_path, capsys):
+def test_cli_runs_the_tiny_config_and_writes_the_run_directory(tmp_path, capsys, monkeypatch):
+    from arl_jax.run import runner
+
     out = tmp_path / "run"
-    assert train.main(["--config", "tiny", "--out", str(out), "--no-progress", "--seeds", "2"]) == 0
+    # As on a slow machine (chunk_auto, a step estimated at 0.5 s): the chunk is shortened, said and
+    # recorded. One run checks both, so the suite compiles the tiny run's programs once here.
+    monkeypatch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
+    argv = ["--config", "tiny", "--no-progress", "--seeds", "2", "--set", "chunk_auto=true"]
+    assert train.main([*argv, "--out", str(out)]) == 0
+    said = capsys.readouterr()
+    assert "chunks of 5 steps instead of 100" in said.err and "run directory" in said.out
     meta = json.loads((out / "config.json").read_text())
+    assert meta["config"]["speed"]["chunk_steps"] == 5
     assert meta["config"]["seeds"] == 2 and meta["config"]["env"] == "maze2d_1way"
     assert meta["derived"]["forward_steps"] == 50 and "jax" in meta["versions"]
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
@@ -34,15 +43,12 @@ def test_cli_runs_the_tiny_config_and_writes_the_run_directory(tmp_path, capsys)
     for r in last:
         assert 0.0 <= r["eval/success_rate"] <= 1.0
         assert r["curriculum/forward_fraction"] + r["curriculum/reset_fraction"] == pytest.approx(1.0)
-    assert "run directory" in capsys.readouterr().out
     # A second run into the same directory is refused rather than mixed in.
     assert train.main(["--config", "tiny", "--out", str(out), "--no-progress"]) == 2
     # A second run of the config in this process reuses its programs, and repeats the first exactly.
-    from arl_jax.run import runner
-
     hits = runner.programs_for.cache_info().hits
     again = tmp_path / "again"
-    assert train.main(["--config", "tiny", "--out", str(again), "--no-progress", "--seeds", "2"]) == 0
+    assert train.main([*argv, "--out", str(again)]) == 0
     assert runner.programs_for.cache_info().hits == hits + 1
     assert metric_rows(again / "metrics.jsonl") == metric_rows(out / "metrics.jsonl")
 
@@ -117,6 +123,7 @@ def _wait_for_rows(path, n, proc, timeout=900):  # a bound against a hang, not a
     raise AssertionError(f"no {n} rows in {path} within {timeout} s")
 
 
+@pytest.mark.heavy  # a run in a new process, stopped (about 35 s on two cores): after the default suite
 def test_ctrl_c_says_what_it_does_and_stops_in_seconds_and_saves_are_bounded_in_time(tmp_path):
     import os
     import signal
@@ -195,20 +202,14 @@ def test_without_an_accelerator_the_plain_command_trains_the_cpu_preset(monkeypa
     )
 
 
-def test_chunks_that_would_take_long_on_this_machine_are_shortened(monkeypatch, capsys, tmp_path):
+def test_chunks_that_would_take_long_on_this_machine_are_shortened():
+    # In a run (announced and recorded): test_cli_runs_the_tiny_config_and_writes_the_run_directory.
     from arl_jax.run import runner
 
     cfg = config_lib.load("tiny", ["steps=400", "eval_every=200", "chunk_steps=100"])
     assert runner.chunk_for(cfg, step_s=0.001) == 100  # 0.1 s a chunk: as configured
     assert runner.chunk_for(cfg, step_s=1.0) == 2  # divides 200 and 400, fits 3 s
     assert runner.chunk_for(cfg, step_s=100.0) == 1
-    # In a run: announced, and the run directory records the chunk it used.
-    monkeypatch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
-    out = tmp_path / "run"
-    argv = ["--config", "tiny", "--set", "chunk_auto=true"]  # its programs but the chunk are TINY's
-    assert train.main([*argv, "--out", str(out), "--no-progress"]) == 0
-    assert "chunks of 5 steps instead of 100" in capsys.readouterr().err
-    assert json.loads((out / "config.json").read_text())["config"]["speed"]["chunk_steps"] == 5
 
 
 BAD_INPUTS = [

@@ -174,6 +174,7 @@ def test_signals_while_it_compiles_never_crash_or_lie(tmp_path, signals):
             assert said, err[-2000:]
 
 
+@pytest.mark.heavy  # a run, then a resume in a new process (about 45 s on two cores): after the default suite
 def test_a_corrupt_checkpoint_is_one_line_whatever_orbax_and_tensorstore_print(tmp_path):
     """A buffer array file of the newest checkpoint cut to 100 bytes: resume skips it in one line
     (and says where it resumes), with nothing from Orbax, TensorStore or asyncio on the process's
@@ -282,6 +283,7 @@ def test_a_ctrl_c_in_the_first_seconds_stops_at_once_in_one_line(tmp_path, delay
     assert not run.exists()
 
 
+@pytest.mark.heavy  # a run, then a resume in a new process (about 30 s on two cores): after the default suite
 def test_a_ctrl_c_while_a_resume_compiles_leaves_the_run_as_it_was(tmp_path):
     """A resume rewrites the config, drops rows and opens new event files before its compile; a
     stop before it trains puts every file back as it was, in one line and exit 130."""
