@@ -36,12 +36,16 @@ def together():
     return _trained([f"sweep_method={','.join(METHODS)}"])
 
 
-# LNT, the second of the program's rules, differs from ours in every answer; the other two are slow
-# only for the compile each needs.
+# LNT, the second of the program's rules, differs from ours in every answer: heavy (its own program,
+# about 35 s on two cores), after the default suite; the other two are slow only for the compile each needs.
 SLOW = pytest.mark.slow
 
 
-ALONE = [pytest.param("ours", marks=SLOW), "lnt", pytest.param("oracle_rl", marks=SLOW)]
+ALONE = [
+    pytest.param("ours", marks=SLOW),
+    pytest.param("lnt", marks=pytest.mark.heavy),
+    pytest.param("oracle_rl", marks=SLOW),
+]
 
 
 @pytest.mark.parametrize("method", ALONE)

@@ -69,6 +69,7 @@ def test_arriving_at_the_last_step_is_a_successful_trial(coasting):
     assert int(state.counters.manual_resets) == 0 and int(state.counters.successes) == 1
 
 
+@pytest.mark.heavy  # the earlier reading, its own compile (about 20 s on two cores): after the default suite
 def test_first_success_trials_end_at_the_goal_with_a_terminal():
     trainer, step, state = make("ours", "curriculum.trial_end=first_success")
     state = with_constant_disc(state, 0.0).replace(env=trainer.env.at_rest(trainer.env.goal_xy))
