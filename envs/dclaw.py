@@ -296,7 +296,9 @@ class DClawTurn(_Claw):
     contacts = tuple(FRICTION)
     gpu_physics = PhysicsOptions(impl="warp")  # MuJoCo Warp: 1.3x faster (benchmarks/RESULTS.md)
 
-    def __init__(self, options: PhysicsOptions | None = None, initial: str = "zero", name: str = "dclaw_turn"):
+    def __init__(
+        self, options: PhysicsOptions | None = None, initial: str = "zero", name: str = "dclaw_turn"
+    ):
         if initial not in ("zero", "any"):
             raise ValueError(f"initial must be 'zero' or 'any', not {initial!r}")
         super().__init__(claw_xml(valve=True, contacts=self._chosen_contacts(options)), options)
