@@ -181,6 +181,13 @@ class _Claw(Env):
         state = self.set_state(qpos.astype(jnp.float32), jnp.zeros(self.mj_model.nv, jnp.float32))
         return state.replace(data=state.data.replace(ctrl=claw_qpos.astype(jnp.float32)))
 
+    def _mean_error(self, state: EnvState, pose: jax.Array) -> jax.Array:
+        """Mean absolute error of the claw's joints (the observation's first entries) to ``pose``."""
+        return jnp.mean(jnp.abs(state.obs[..., : self.n_claw] - pose), axis=-1)
+
+    def at_reset_pose(self, state: EnvState) -> jax.Array:
+        return self._mean_error(state, jnp.asarray(RESET_POSE)) < POSE_TOLERANCE
+
     def render_camera(self) -> mujoco.MjvCamera:
         camera = mujoco.MjvCamera()
         camera.lookat[:] = (0.0, 0.0, PRONG_HEIGHT + 0.08)
@@ -225,9 +232,6 @@ class DClawPose(_Claw):
         q = data.qpos[:9]
         return jnp.concatenate([q, last_action, self.target - q]).astype(jnp.float32)
 
-    def _mean_error(self, state: EnvState, pose: jax.Array) -> jax.Array:
-        return jnp.mean(jnp.abs(state.obs[..., :9] - pose), axis=-1)
-
     def success(self, state: EnvState) -> jax.Array:
         return self._mean_error(state, self.target) < POSE_TOLERANCE
 
@@ -236,7 +240,7 @@ class DClawPose(_Claw):
         return self._mean_error(state, self.target)
 
     def in_initial_region(self, state: EnvState) -> jax.Array:
-        return self._mean_error(state, jnp.asarray(RESET_POSE)) < POSE_TOLERANCE
+        return self.at_reset_pose(state)
 
     def sample_valid_state(self, key: jax.Array) -> EnvState:
         low = jnp.asarray(LOW).at[1::3].set(-math.pi / 3)
@@ -323,7 +327,7 @@ class DClawTurn(_Claw):
 
     def in_initial_region(self, state: EnvState) -> jax.Array:
         if self.initial == "any":
-            return jnp.mean(jnp.abs(state.obs[..., :9] - jnp.asarray(RESET_POSE)), axis=-1) < POSE_TOLERANCE
+            return self.at_reset_pose(state)
         return jnp.abs(wrap(self.valve_angle(state))) < VALVE_TOLERANCE
 
     def sample_valid_state(self, key: jax.Array) -> EnvState:
