@@ -46,10 +46,10 @@ _REGISTRY: dict[str, Callable[..., Env]] = {
     # scale (benchmarks/maze_scale.py --ant), where the point mass's old 4way was 1.6x.
     "antmaze_4way": lambda o=None: AntMaze("4way_long", name="antmaze_4way", options=o),
     "dclaw_pose": DClawPose,
+    # The turn starts where the paper says ("from randomly initialized orientations"); ROBEL's
+    # DClawTurnFixed-v0 starts the valve at 0, the farthest from the goal.
     "dclaw_turn": DClawTurn,
-    # The paper's words for the turn's start ("from randomly initialized orientations"), where
-    # ROBEL's DClawTurnFixed-v0 (dclaw_turn) starts the valve at 0, the farthest from the goal.
-    "dclaw_turn_any_start": lambda o=None: DClawTurn(o, initial="any", name="dclaw_turn_any_start"),
+    "dclaw_turn_robel_start": lambda o=None: DClawTurn(o, initial="zero", name="dclaw_turn_robel_start"),
 }
 
 

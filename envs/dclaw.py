@@ -268,7 +268,7 @@ class DClawPose(_Claw):
 
 
 class DClawTurn(_Claw):
-    """dclaw_turn: turn a three-prong valve to pi (ROBEL's DClawTurnFixed-v0).
+    """dclaw_turn: turn a three-prong valve to pi (ROBEL's DClawTurnFixed-v0, from the paper's start).
 
     Observation ``[21]``: claw joint positions (9, rad), cos and sin of the valve angle, the last
       action (9), and the wrapped angle error wrap(pi - valve angle) (rad).
@@ -280,12 +280,12 @@ class DClawTurn(_Claw):
     Time step: 0.1 s (20 physics steps of 5 ms; on a GPU through MuJoCo Warp). Episode horizon:
       40 steps.
     ``sample_valid_state``: valve angle uniform in [-pi, pi), the claw at its reset pose, at rest.
-      ``sample_initial_state`` with ``initial="zero"`` (ROBEL's DClawTurnFixed-v0): valve at 0, claw
-      at the reset pose; ``in_initial_region``: the valve within 0.1 rad of 0. With
-      ``initial="any"`` (the paper's "from randomly initialized orientations"): the valve uniform
-      in [-pi, pi), as ``sample_valid_state``; ``in_initial_region``: the claw's mean absolute
-      error to the reset pose below 10 degrees, the valve anywhere. ``goal_distance``: the valve's
-      angle from its goal, rad.
+      ``sample_initial_state`` with ``initial="any"`` (the default, the paper's "from randomly
+      initialized orientations"): as ``sample_valid_state``; ``in_initial_region``: the claw's mean
+      absolute error to the reset pose below 10 degrees, the valve anywhere. With
+      ``initial="zero"`` (ROBEL's DClawTurnFixed-v0, ``dclaw_turn_robel_start``): valve at 0, claw
+      at the reset pose; ``in_initial_region``: the valve within 0.1 rad of 0. ``goal_distance``:
+      the valve's angle from its goal, rad.
     Contacts: the fingertip links against the prongs and hub only. State: ``EnvState.data``
       (qpos [10]: claw joints then the valve angle, unwrapped; qvel [10]) and ``EnvState.obs``.
       The env never resets itself.
@@ -300,9 +300,7 @@ class DClawTurn(_Claw):
     contacts = tuple(FRICTION)
     gpu_physics = PhysicsOptions(impl="warp")  # MuJoCo Warp: 1.3x faster (benchmarks/RESULTS.md)
 
-    def __init__(
-        self, options: PhysicsOptions | None = None, initial: str = "zero", name: str = "dclaw_turn"
-    ):
+    def __init__(self, options: PhysicsOptions | None = None, initial: str = "any", name: str = "dclaw_turn"):
         if initial not in ("zero", "any"):
             raise ValueError(f"initial must be 'zero' or 'any', not {initial!r}")
         super().__init__(claw_xml(valve=True, contacts=self._chosen_contacts(options)), options)

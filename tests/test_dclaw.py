@@ -43,21 +43,23 @@ def test_the_task_starts_at_rest_in_the_reset_pose(env):
     assert not bool(env.success(state)) and bool(env.in_initial_region(state))
 
 
-def test_the_any_start_turn_starts_the_valve_anywhere_and_counts_only_the_claw_as_home():
-    """dclaw_turn_any_start: the paper's "from randomly initialized orientations"; dclaw_turn keeps
+def test_the_turn_starts_the_valve_anywhere_and_counts_only_the_claw_as_home():
+    """dclaw_turn: the paper's "from randomly initialized orientations"; dclaw_turn_robel_start keeps
     ROBEL's valve at 0. Both are the same task from the same valid states."""
-    anywhere = envs.make("dclaw_turn_any_start")
+    robel = envs.make("dclaw_turn_robel_start")
     keys = jax.random.split(jax.random.PRNGKey(3), 2000)
-    starts = jax.vmap(anywhere.sample_initial_state)(keys)
-    angles = np.asarray(anywhere.valve_angle(starts))
+    starts = jax.vmap(TURN.sample_initial_state)(keys)
+    angles = np.asarray(TURN.valve_angle(starts))
     assert np.histogram(angles, bins=4, range=(-math.pi, math.pi))[0].min() > 400  # uniform quarters
     np.testing.assert_allclose(starts.obs[:, :9], np.broadcast_to(RESET_POSE, (2000, 9)), atol=1e-6)
-    assert bool(anywhere.in_initial_region(starts).all())  # the valve's angle is not part of home
-    assert float(TURN.in_initial_region(starts).mean()) < 0.1  # where dclaw_turn asks for the valve at 0
-    bent = anywhere.claw_state(jnp.asarray(RESET_POSE) + math.radians(11), jnp.float32(0.0))
-    assert not bool(anywhere.in_initial_region(bent)) and bool(TURN.in_initial_region(bent))
-    valid = jax.vmap(anywhere.sample_valid_state)(keys)
-    np.testing.assert_array_equal(valid.obs, jax.vmap(TURN.sample_valid_state)(keys).obs)
+    assert bool(TURN.in_initial_region(starts).all())  # the valve's angle is not part of home
+    assert float(robel.in_initial_region(starts).mean()) < 0.1  # where ROBEL's start asks for the valve at 0
+    robel_starts = jax.vmap(robel.sample_initial_state)(keys)
+    np.testing.assert_allclose(robel.valve_angle(robel_starts), 0.0, atol=1e-6)
+    bent = TURN.claw_state(jnp.asarray(RESET_POSE) + math.radians(11), jnp.float32(0.0))
+    assert not bool(TURN.in_initial_region(bent)) and bool(robel.in_initial_region(bent))
+    valid = jax.vmap(TURN.sample_valid_state)(keys)
+    np.testing.assert_array_equal(valid.obs, jax.vmap(robel.sample_valid_state)(keys).obs)
     with pytest.raises(ValueError, match="initial must be"):
         envs.dclaw.DClawTurn(initial="random")
 
@@ -97,7 +99,7 @@ def test_a_scripted_sequence_turns_the_valve():
     sweep = action_for([0.45, 0.5, -0.5] * 3)
     lift = action_for([0.45, -math.pi / 3, math.pi / 3] * 3)
     cycle = jnp.concatenate([jnp.tile(a, (6, 1)) for a in (lift_back, lower, sweep, sweep, lift)])
-    state = TURN.sample_initial_state(jax.random.PRNGKey(0))
+    state = TURN.claw_state(jnp.asarray(RESET_POSE), jnp.float32(0.0))  # ROBEL's start, pi from the goal
     _, (_, _, qpos) = run_turn(state, jnp.tile(cycle, (3, 1)))  # 90 steps, 9 s
     assert np.isfinite(np.asarray(qpos)).all()
     turned = float(qpos[-1, 9] - qpos[0, 9])

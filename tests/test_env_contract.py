@@ -25,7 +25,7 @@ SIZES = {
     "antmaze_4way": (29, 8, 2000, 0.05),
     "dclaw_pose": (27, 9, 80, 0.05),
     "dclaw_turn": (21, 9, 40, 0.1),
-    "dclaw_turn_any_start": (21, 9, 40, 0.1),
+    "dclaw_turn_robel_start": (21, 9, 40, 0.1),
 }
 
 
@@ -38,7 +38,7 @@ def test_every_env_is_listed():
 # The screened 4way layouts and the _long mazes are the point mass of maze2d_1way/2way/4way in other
 # layouts (the layouts' own checks are tests/test_envs.py's, without a compile): slow.
 SAME_CLASS = {"maze2d_4way_diamond", "maze2d_4way_plus", "maze2d_4way_room", "maze2d_4way_room_tail"}
-SAME_CLASS |= {n for n in SIZES if n.endswith("_long")} | {"dclaw_turn_any_start"}
+SAME_CLASS |= {n for n in SIZES if n.endswith("_long")} | {"dclaw_turn_robel_start"}
 
 
 @pytest.mark.parametrize(
@@ -127,7 +127,7 @@ PHYSICS_VARIANTS = {
     "antmaze_4way": [envs.PhysicsOptions(contacts="torso_walls")],
     "dclaw_pose": [envs.PhysicsOptions(impl="jax", substeps=5, integrator="implicitfast")],
     "dclaw_turn": [envs.PhysicsOptions(contacts="robel_friction")],
-    "dclaw_turn_any_start": [envs.PhysicsOptions(contacts="robel_friction")],
+    "dclaw_turn_robel_start": [envs.PhysicsOptions(contacts="robel_friction")],
 }
 
 

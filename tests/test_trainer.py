@@ -255,6 +255,24 @@ def test_an_older_runs_config_with_retired_keys_still_loads(tmp_path):
     assert saved_run(tmp_path)[0] == config_lib.Config()
 
 
+def test_a_turn_run_saved_before_the_turn_took_the_papers_start_reads_as_robels_start(tmp_path):
+    import json
+
+    from arl_jax.run import compat
+    from arl_jax.run.saved import saved_run
+
+    def saved_env(env, fmt):
+        config = {**config_lib.to_dict(config_lib.Config()), "env": env}
+        meta = {"format": fmt, "config": config, "derived": {"buffer_capacity": 1_000_000}}
+        (tmp_path / "config.json").write_text(json.dumps(meta))
+        return saved_run(tmp_path)[0].env
+
+    assert saved_env("dclaw_turn", 2) == "dclaw_turn_robel_start"  # the valve at 0 until 2026-12-25
+    assert saved_env("dclaw_turn_any_start", 2) == "dclaw_turn"
+    assert saved_env("dclaw_turn", compat.FORMAT) == "dclaw_turn"
+    assert saved_env("dclaw_pose", 2) == "dclaw_pose"
+
+
 @pytest.mark.slow  # two compiles of a four-seed program, about 80 s on two cores
 def test_role_slots_equal_the_plain_step_where_seeds_change_roles_apart():
     # LNT beside ours: LNT's rule reads the reset critic in every phase, and its seeds abort

@@ -12,7 +12,7 @@ import envs
 from arl_jax.config import Config
 from envs.maze import LAYOUTS
 
-FORMAT = 2  # config.json's format: 2 from 2026-12-24 (this module's conversions all apply to 1)
+FORMAT = 3  # config.json's format: 2 from 2026-12-24, 3 from 2026-12-25
 
 # Keys an older run's config.json may hold that no longer exist: speed options that never changed
 # what was learned (benchmarks/RESULTS.md): the learners' stacked pass (stack_learners) and the
@@ -35,6 +35,10 @@ PHYSICS_BEFORE_2026_12_24 = {
     for name, substeps, iters in (("antmaze_4way", 5, 1), ("dclaw_pose", 20, 1), ("dclaw_turn", 40, 2))
 }
 
+# Format 3: on 2026-12-25 dclaw_turn took the paper's start (the valve anywhere); ROBEL's (the valve at
+# 0), which it had until then, went on as dclaw_turn_robel_start.
+RENAMED_ENVS_FORMAT_3 = {"dclaw_turn": "dclaw_turn_robel_start", "dclaw_turn_any_start": "dclaw_turn"}
+
 # Leaves added to the TrainState after checkpoints were first written, and the value a checkpoint
 # without one restores them with (as a fresh state has it; diagnostics only, nothing training reads).
 ADDED_LEAVES = {".curriculum.start_prob": np.nan}
@@ -42,8 +46,19 @@ ADDED_LEAVES = {".curriculum.start_prob": np.nan}
 
 def upgrade(meta: dict) -> dict:
     """A run's config.json as today's format: unchanged where it records :data:`FORMAT`."""
-    if meta.get("format", 1) >= FORMAT:
+    written = meta.get("format", 1)
+    if written >= FORMAT:
         return meta
+    if written < 2:
+        meta = _from_format_1(meta)
+    config = dict(meta["config"])
+    env = config.get("env", Config.env)
+    config["env"] = RENAMED_ENVS_FORMAT_3.get(env, env)
+    return {**meta, "config": config, "format": FORMAT}
+
+
+def _from_format_1(meta: dict) -> dict:
+    """A config.json written before 2026-12-24 (no ``format``) as format 2."""
     config = without_retired(meta["config"])
     env = config.get("env", Config.env)
     recorded = meta.get("env", {}).get("layout") if isinstance(meta.get("env"), dict) else None
