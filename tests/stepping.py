@@ -1,6 +1,7 @@
 """Shared by the tests: a one-seed trainer on the tiny config stepped one step at a time (as a run's
 chunk steps), and a run directory's metric rows."""
 
+import functools
 import json
 
 import jax
@@ -30,8 +31,26 @@ def make(method="ours", *overrides, warmup=10000, env=None):
     )
     trainer = Trainer(cfg, env)
     # The step as a run's chunk runs it (its role layout); test_trainer checks it against the plain step.
-    step = jax.jit(lambda state: chunk_lib.one_step(trainer, state))
-    return trainer, step, trainer.init(jax.random.PRNGKey(0))
+    jitted = jax.jit(lambda state: chunk_lib.one_step(trainer, state))
+    device = jax.devices()[0]
+
+    def step(state):
+        # Committed inputs, as the step's own outputs are: a state a test builds or edits op by op is
+        # uncommitted, and jit compiles once per pattern of committed leaves.
+        return jitted(jax.device_put(state, device))
+
+    return trainer, step, fresh_state(trainer)
+
+
+def fresh_state(trainer, method=0):
+    """A fresh single-seed state (seed key 0) of ``method``'s index, built by one compiled program
+    (op by op it takes longer than the compile)."""
+    return _init_program(trainer)(jax.random.PRNGKey(0), jnp.int32(method))
+
+
+@functools.lru_cache(maxsize=16)
+def _init_program(trainer):
+    return jax.jit(lambda key, method: trainer.init(key, method=method))
 
 
 def constant_output(params, value):

@@ -1,56 +1,10 @@
-import json
 import subprocess
 import sys
 
 import pytest
-from stepping import metric_rows
 
 from arl_jax import config as config_lib
 from arl_jax import train
-
-
-def test_cli_runs_the_tiny_config_and_writes_the_run_directory(tmp_path, capsys, monkeypatch):
-    from arl_jax.run import runner
-
-    out = tmp_path / "run"
-    # As on a slow machine (chunk_auto, a step estimated at 0.5 s): the chunk is shortened, said and
-    # recorded. One run checks both, so the suite compiles the tiny run's programs once here.
-    monkeypatch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
-    argv = ["--config", "tiny", "--no-progress", "--seeds", "2", "--set", "chunk_auto=true"]
-    assert train.main([*argv, "--out", str(out)]) == 0
-    said = capsys.readouterr()
-    assert "chunks of 5 steps instead of 100" in said.err and "run directory" in said.out
-    meta = json.loads((out / "config.json").read_text())
-    assert meta["config"]["speed"]["chunk_steps"] == 5
-    assert meta["config"]["seeds"] == 2 and meta["config"]["env"] == "maze2d_1way"
-    assert meta["derived"]["forward_steps"] == 50 and "jax" in meta["versions"]
-    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
-    steps = sorted({r["step"] for r in rows})
-    assert steps == [0, 200, 400]
-    assert len(rows) == 2 * len(steps)
-    last = [r for r in rows if r["step"] == 400]
-    for key in [
-        "eval/success_rate",
-        "eval/avg_steps",
-        "curriculum/manual_resets",
-        "forward/critic_loss",
-        "disc/loss",
-        "rnd/loss",
-        "curriculum/forward_fraction",
-        "curriculum/reset_fraction",
-    ]:
-        assert all(key in r for r in last), key
-    for r in last:
-        assert 0.0 <= r["eval/success_rate"] <= 1.0
-        assert r["curriculum/forward_fraction"] + r["curriculum/reset_fraction"] == pytest.approx(1.0)
-    # A second run into the same directory is refused rather than mixed in.
-    assert train.main(["--config", "tiny", "--out", str(out), "--no-progress"]) == 2
-    # A second run of the config in this process reuses its programs, and repeats the first exactly.
-    hits = runner.programs_for.cache_info().hits
-    again = tmp_path / "again"
-    assert train.main([*argv, "--out", str(again)]) == 0
-    assert runner.programs_for.cache_info().hits == hits + 1
-    assert metric_rows(again / "metrics.jsonl") == metric_rows(out / "metrics.jsonl")
 
 
 def test_cli_rejects_unknown_keys_and_envs(tmp_path, capsys):

@@ -3,11 +3,10 @@ method added as one class."""
 
 import dataclasses
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from stepping import T_FORWARD, T_RESET, constant_output, make, run_steps
+from stepping import T_FORWARD, T_RESET, constant_output, fresh_state, make, run_steps
 
 from arl_jax import config as config_lib
 from arl_jax.algorithm.curriculum import RULES, Rule
@@ -36,7 +35,7 @@ def program():
 
 def start(program, method):
     trainer, step = program
-    return trainer, step, trainer.init(jax.random.PRNGKey(0), method=trainer.methods.index(method))
+    return trainer, step, fresh_state(trainer, trainer.methods.index(method))
 
 
 def test_reset_rl_counts_every_episode_success_included(program):

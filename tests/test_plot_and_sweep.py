@@ -1,27 +1,83 @@
 """A swept run of the CLI, its TensorBoard logs, and the figures made from the run directory."""
 
+import contextlib
+import io
 import json
 
 import numpy as np
 import pytest
+from stepping import metric_rows
 
 from arl_jax import plot, train
 from arl_jax.report import figures, tables
 from arl_jax.report import runs as runs_lib
 
+SWEEP = [
+    "--config", "tiny", "--no-progress", "--seeds", "2", "--set", "chunk_auto=true",
+    "--sweep", "curriculum.lambda1=none,0.3", "--sweep", "curriculum.lambda2=none,0.7",
+    "--sweep", "method=ours,r3l",
+]  # fmt: skip
+
 
 @pytest.fixture(scope="module")
-def swept_run(tmp_path_factory):
+def sweep(tmp_path_factory):
+    """The CLI's run of a swept tiny config, as on a slow machine (chunk_auto, a step estimated at
+    0.5 s, so chunks of 5 steps), and what it printed. One run serves the CLI's, the sweep's and the
+    figures' checks: the suite compiles its programs once."""
+    from arl_jax.run import runner
+
     out = tmp_path_factory.mktemp("runs") / "sweep"
-    code = train.main(
-        [
-            "--config", "tiny", "--out", str(out), "--no-progress", "--seeds", "2",
-            "--sweep", "curriculum.lambda1=none,0.3", "--sweep", "curriculum.lambda2=none,0.7",
-            "--sweep", "method=ours,r3l",
-        ]
-    )  # fmt: skip
-    assert code == 0
-    return out
+    said_out, said_err = io.StringIO(), io.StringIO()
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
+        with contextlib.redirect_stdout(said_out), contextlib.redirect_stderr(said_err):
+            code = train.main([*SWEEP, "--out", str(out)])
+    assert code == 0, said_err.getvalue()
+    return out, said_out.getvalue(), said_err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def swept_run(sweep):
+    return sweep[0]
+
+
+def test_cli_runs_the_tiny_config_and_writes_the_run_directory(sweep, monkeypatch):
+    from arl_jax.run import runner
+
+    swept_run, out, err = sweep
+    assert "chunks of 5 steps instead of 100" in err and "run directory" in out
+    meta = json.loads((swept_run / "config.json").read_text())
+    assert meta["config"]["speed"]["chunk_steps"] == 5
+    assert meta["config"]["seeds"] == 2 and meta["config"]["env"] == "maze2d_1way"
+    assert meta["derived"]["forward_steps"] == 50 and "jax" in meta["versions"]
+    rows = [json.loads(line) for line in (swept_run / "metrics.jsonl").read_text().splitlines()]
+    steps = sorted({r["step"] for r in rows})
+    assert steps == [0, 200, 400]
+    assert len(rows) == 6 * len(steps)  # 3 groups x 2 seeds
+    last = [r for r in rows if r["step"] == 400]
+    for key in [
+        "eval/success_rate",
+        "eval/avg_steps",
+        "curriculum/manual_resets",
+        "forward/critic_loss",
+        "disc/loss",
+        "rnd/loss",
+        "curriculum/forward_fraction",
+        "curriculum/reset_fraction",
+    ]:
+        assert all(key in r for r in last), key
+    for r in last:
+        assert 0.0 <= r["eval/success_rate"] <= 1.0
+        assert r["curriculum/forward_fraction"] + r["curriculum/reset_fraction"] == pytest.approx(1.0)
+    # A second run into the same directory is refused rather than mixed in.
+    assert train.main(["--config", "tiny", "--out", str(swept_run), "--no-progress"]) == 2
+    # A second run of the config in this process reuses its programs, and repeats the first exactly.
+    monkeypatch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
+    hits = runner.programs_for.cache_info().hits
+    again = swept_run.parent / "again"
+    assert train.main([*SWEEP, "--out", str(again)]) == 0
+    assert runner.programs_for.cache_info().hits == hits + 1
+    assert metric_rows(again / "metrics.jsonl") == metric_rows(swept_run / "metrics.jsonl")
 
 
 def test_a_sweep_trains_every_method_and_range_side_by_side(swept_run):
