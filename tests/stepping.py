@@ -83,3 +83,8 @@ def metric_rows(path):
         row.pop("time"), row.pop("seed_steps_per_second")
         out.append(row)
     return out
+
+
+def with_constant_disc(state, logit):
+    """Make C(s, a) = sigmoid(logit) everywhere."""
+    return state.replace(disc=state.disc.replace(params=constant_output(state.disc.params, logit)))

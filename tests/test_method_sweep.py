@@ -7,10 +7,13 @@ import pytest
 from arl_jax import config as config_lib
 from arl_jax.algorithm.curriculum import Group, Methods, group_labels, program_groups
 from arl_jax.algorithm.trainer import Trainer
+from envs import EnvState
 
 # LNT (plain reset critic, early abort, home reward, manual reset after a reset phase), oracle_rl
-# (no reset phase, resets to valid states) and ours (C's band): every answer a rule gives differs.
-METHODS = ("ours", "lnt", "oracle_rl")
+# (no reset phase, resets to valid states), ours (C's band) and reset_rl (no reset phase, resets to
+# the initial state): every answer a rule gives differs. The program also serves the checks of a
+# training run's forward transitions below.
+METHODS = ("ours", "lnt", "oracle_rl", "reset_rl")
 # A band the untrained C (about 0.5) misses, so that ours' reset phases run in these 300 steps.
 BAND = ["curriculum.lambda1=0.8", "curriculum.lambda2=0.9"]
 OVERRIDES = ["seeds=2", "steps=300", "buffer.capacity=300", "lnt.q_min=0.0", *BAND]
@@ -73,10 +76,41 @@ def test_each_seed_follows_its_own_rule_inside_the_program(together):
     trainer, _, metrics = together
     method = np.asarray([g.method for g in trainer.seed_groups()])
     forward = metrics["curriculum/forward_fraction"]
-    assert np.all(forward[method == "oracle_rl"] == 1.0)  # no reset phase at all
-    assert np.all(forward[method != "oracle_rl"].mean(axis=1) < 1.0)  # the others reset
+    no_reset_phase = np.isin(method, ["oracle_rl", "reset_rl"])
+    assert np.all(forward[no_reset_phase] == 1.0)
+    assert np.all(forward[~no_reset_phase].mean(axis=1) < 1.0)  # the others reset
     assert np.nansum(metrics["curriculum/abort"][method == "lnt"]) > 0
     assert np.nansum(metrics["curriculum/abort"][method != "lnt"]) == 0
+
+
+def test_forward_transitions_of_a_training_run(together):
+    """Algorithm 1's forward phase in training: every trial lasts T_forward steps, pays 1(s' in G)
+    on each step with no terminal, and labels all its transitions with its last reward."""
+    trainer, state, m = together
+    rows = [i for i, g in enumerate(trainer.seed_groups()) if g.method == "ours"]
+    lengths = _seeds(m["curriculum/trial_length"], rows)
+    assert (~np.isnan(lengths)).sum() >= 4
+    np.testing.assert_array_equal(lengths[~np.isnan(lengths)], trainer.derived.forward_steps)
+    fb = _seeds(state.forward_buffer, rows)
+    for i in range(len(rows)):
+        n = int(fb.size[i])
+        np.testing.assert_array_equal(fb.terminal[i, :n], 0.0)
+        in_goal = trainer.env.success(EnvState(data=None, obs=fb.next_obs[i, :n]))  # reads obs alone
+        np.testing.assert_array_equal(fb.reward[i, :n], np.asarray(in_goal, np.float32))
+        # Each finished trial's label is the reward of its last transition: 1(s_T in G).
+        for trial in np.unique(fb.trial[i, :n]):
+            steps = np.flatnonzero(fb.trial[i, :n] == trial)
+            if fb.label[i, steps[0]] >= 0:
+                np.testing.assert_array_equal(fb.label[i, steps], fb.reward[i, steps[-1]])
+
+
+def test_reset_rl_resets_once_per_t_forward_steps(together):
+    trainer, state, _ = together
+    rows = [i for i, g in enumerate(trainer.seed_groups()) if g.method == "reset_rl"]
+    counters = _seeds(state.counters, rows)
+    assert counters.env_steps.shape == (2,)
+    np.testing.assert_array_equal(counters.manual_resets, counters.env_steps // trainer.derived.forward_steps)
+    np.testing.assert_array_equal(counters.trials, counters.env_steps // trainer.derived.forward_steps)
 
 
 def test_groups_labels_and_the_method_index():

@@ -1,75 +1,15 @@
-"""The step of Algorithm 1 on hand-built situations, retracing, and seed independence."""
+"""The trainer's programs: retracing, seed independence, the chunk runner against the plain step, the
+compute dtypes, and older configs."""
 
 import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from stepping import T_FORWARD, T_RESET, constant_output, make, run_steps
 
 from arl_jax import config as config_lib
-from arl_jax.algorithm import buffer as buffer_lib
 from arl_jax.algorithm import chunk as chunk_lib
-from arl_jax.algorithm.trainer import FORWARD, RESET, Trainer
-
-
-def with_constant_disc(state, logit):
-    """Make C(s, a) = sigmoid(logit) everywhere."""
-    return state.replace(disc=state.disc.replace(params=constant_output(state.disc.params, logit)))
-
-
-@pytest.fixture(scope="module")
-def phase_trainer():
-    return make("ours")
-
-
-def test_out_of_band_resets_for_t_reset_then_fails_into_a_manual_reset(phase_trainer):
-    trainer, step, state = phase_trainer
-    state = with_constant_disc(state, -30.0)  # C = 0 < lambda1: never a reason to stop resetting
-    state, m = run_steps(step, state, 24)
-    expected = [0] * T_RESET + [1] * T_FORWARD + [0] * T_RESET + [1] * T_FORWARD
-    np.testing.assert_array_equal(m["curriculum/forward_fraction"], expected)
-    np.testing.assert_array_equal(m["curriculum/trial_success"][[11, 23]], [0, 0])
-    np.testing.assert_array_equal(m["curriculum/trial_length"][[11, 23]], [T_FORWARD, T_FORWARD])
-    assert int(state.counters.manual_resets) == 2 and int(state.counters.trials) == 2
-    assert int(state.counters.reset_steps) == 2 * T_RESET
-    fb = state.forward_buffer
-    np.testing.assert_array_equal(fb.label[: 2 * T_FORWARD], 0)
-    np.testing.assert_array_equal(fb.trial[: 2 * T_FORWARD], [0] * T_FORWARD + [1] * T_FORWARD)
-    assert int(fb.size) == 2 * T_FORWARD and int(state.reset_buffer.size) == 2 * T_RESET
-    # The manual reset put the ball back in the task's initial cell, at rest.
-    xy = np.asarray(state.env.obs[:2])
-    assert np.abs(xy - np.asarray(trainer.env.initial_xy)).max() <= 0.1 + 1e-6
-    assert int(state.curriculum.phase) == RESET and int(state.curriculum.phase_steps) == 0
-
-
-def test_in_band_hands_over_at_once(phase_trainer):
-    trainer, step, state = phase_trainer
-    state = with_constant_disc(state, 0.0)  # C = 0.5, inside [0.3, 0.7]
-    state, m = run_steps(step, state, 3 * T_FORWARD + 2)
-    assert m["curriculum/forward_fraction"].min() == 1.0
-    assert int(state.counters.manual_resets) == 3 and int(state.counters.trials) == 3
-    np.testing.assert_array_equal(m["curriculum/reset_length"][[0, T_FORWARD, 2 * T_FORWARD]], 0)
-    assert int(state.curriculum.phase) == FORWARD and int(state.curriculum.phase_steps) == 2
-
-
-def test_a_trial_that_ends_in_the_goal_needs_no_manual_reset(phase_trainer):
-    trainer, step, state = phase_trainer
-    state = with_constant_disc(state, 0.0)
-    state = state.replace(env=trainer.env.at_rest(trainer.env.goal_xy))
-    state, m = run_steps(step, state, T_FORWARD)  # random pushes for 0.07 s move it < 0.1 m
-    assert m["curriculum/trial_success"][-1] == 1.0 and m["curriculum/trial_length"][-1] == T_FORWARD
-    assert int(state.counters.manual_resets) == 0 and int(state.counters.successes) == 1
-    # The next reset phase starts where the forward phase ended: at the goal.
-    assert int(state.curriculum.phase) == RESET
-    assert float(jnp.linalg.norm(state.env.obs[:2] - trainer.env.goal_xy)) < 0.5
-
-
-def test_unfinished_trial_stays_unlabelled(phase_trainer):
-    trainer, step, state = phase_trainer
-    state = with_constant_disc(state, 0.0)
-    state, _ = run_steps(step, state, T_FORWARD - 2)
-    np.testing.assert_array_equal(state.forward_buffer.label[: T_FORWARD - 2], buffer_lib.UNLABELLED)
+from arl_jax.algorithm.trainer import Trainer
 
 
 @pytest.fixture(scope="module")

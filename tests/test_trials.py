@@ -6,12 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from stepping import T_FORWARD, make, run_steps
-from test_trainer import with_constant_disc
+from stepping import T_FORWARD, make, run_steps, with_constant_disc
 
 from arl_jax import config as config_lib
 from arl_jax.algorithm.trainer import RESET, Trainer
-from envs import EnvState
 from envs.maze2d import Maze2d
 
 
@@ -101,47 +99,6 @@ def _run(method, *overrides, chunks=4):
         state, metrics = chunk(state)
         history.append(jax.device_get(metrics))
     return trainer, state, {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
-
-
-@pytest.fixture(scope="module")
-def ours_and_reset_rl():
-    """One program of ours and ResetRL, 2 seeds each, 400 steps: a seed of a method equals it trained
-    alone (test_method_sweep), and one compile serves the two tests below."""
-    return _run("ours", "sweep_method=ours,reset_rl")
-
-
-def seeds_of(trainer, state, m, method):
-    """The seeds of ``method`` in a method-sweep program: their state and metrics."""
-    mine = np.asarray(state.curriculum.method) == trainer.methods.index(method)
-    return jax.tree.map(lambda x: x[mine], state), {k: v[mine] for k, v in m.items()}
-
-
-def test_forward_transitions_of_a_training_run(ours_and_reset_rl):
-    trainer, state, m = ours_and_reset_rl
-    state, m = seeds_of(trainer, state, m, "ours")
-    lengths = m["curriculum/trial_length"]
-    assert (~np.isnan(lengths)).sum() >= 4
-    np.testing.assert_array_equal(lengths[~np.isnan(lengths)], trainer.derived.forward_steps)
-    fb = state.forward_buffer
-    for i in range(len(fb.size)):
-        n = int(fb.size[i])
-        np.testing.assert_array_equal(fb.terminal[i, :n], 0.0)
-        in_goal = trainer.env.success(EnvState(data=None, obs=fb.next_obs[i, :n]))  # reads obs alone
-        np.testing.assert_array_equal(fb.reward[i, :n], np.asarray(in_goal, np.float32))
-        # Each finished trial's label is the reward of its last transition: 1(s_T in G).
-        for trial in np.unique(fb.trial[i, :n]):
-            rows = np.flatnonzero(fb.trial[i, :n] == trial)
-            if fb.label[i, rows[0]] >= 0:
-                np.testing.assert_array_equal(fb.label[i, rows], fb.reward[i, rows[-1]])
-
-
-def test_reset_rl_resets_once_per_t_forward_steps(ours_and_reset_rl):
-    trainer, state, m = ours_and_reset_rl
-    state, _ = seeds_of(trainer, state, m, "reset_rl")
-    assert state.counters.env_steps.shape == (2,)
-    steps = np.asarray(state.counters.env_steps)
-    np.testing.assert_array_equal(state.counters.manual_resets, steps // trainer.derived.forward_steps)
-    np.testing.assert_array_equal(state.counters.trials, steps // trainer.derived.forward_steps)
 
 
 def test_lnt_aborts_once_its_plain_reset_critic_has_learned_that_home_is_far():
