@@ -34,6 +34,11 @@ def _seeds(tree, rows):
     return jax.tree.map(lambda x: np.asarray(x)[rows], tree)
 
 
+def _rows_of(trainer, method):
+    """The program's seed rows that follow ``method``."""
+    return [i for i, g in enumerate(trainer.seed_groups()) if g.method == method]
+
+
 @pytest.fixture(scope="module")
 def together():
     return _trained([f"sweep_method={','.join(METHODS)}"])
@@ -54,7 +59,7 @@ ALONE = [
 @pytest.mark.parametrize("method", ALONE)
 def test_a_seed_inside_a_several_method_program_equals_it_in_a_program_of_its_own(together, method):
     trainer, state, metrics = together
-    rows = [i for i, g in enumerate(trainer.seed_groups()) if g.method == method]
+    rows = _rows_of(trainer, method)
     alone_trainer, alone_state, alone_metrics = _trained([f"method={method}"])
     assert len(rows) == alone_trainer.n_seeds == 2
     mine = _seeds(state, rows).replace(curriculum=_seeds(state, rows).curriculum.replace(method=None))
@@ -87,7 +92,7 @@ def test_forward_transitions_of_a_training_run(together):
     """Algorithm 1's forward phase in training: every trial lasts T_forward steps, pays 1(s' in G)
     on each step with no terminal, and labels all its transitions with its last reward."""
     trainer, state, m = together
-    rows = [i for i, g in enumerate(trainer.seed_groups()) if g.method == "ours"]
+    rows = _rows_of(trainer, "ours")
     lengths = _seeds(m["curriculum/trial_length"], rows)
     assert (~np.isnan(lengths)).sum() >= 4
     np.testing.assert_array_equal(lengths[~np.isnan(lengths)], trainer.derived.forward_steps)
@@ -106,7 +111,7 @@ def test_forward_transitions_of_a_training_run(together):
 
 def test_reset_rl_resets_once_per_t_forward_steps(together):
     trainer, state, _ = together
-    rows = [i for i, g in enumerate(trainer.seed_groups()) if g.method == "reset_rl"]
+    rows = _rows_of(trainer, "reset_rl")
     counters = _seeds(state.counters, rows)
     assert counters.env_steps.shape == (2,)
     np.testing.assert_array_equal(counters.manual_resets, counters.env_steps // trainer.derived.forward_steps)

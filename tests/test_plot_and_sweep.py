@@ -19,6 +19,11 @@ SWEEP = [
 ]  # fmt: skip
 
 
+def slow_machine_estimate(trainer):
+    """A CPU step estimated at 0.5 s: ``chunk_auto`` shortens the tiny run's chunks to 5 steps."""
+    return 0.5
+
+
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
     """The CLI's run of a swept tiny config, as on a slow machine (chunk_auto, a step estimated at
@@ -29,7 +34,7 @@ def sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "sweep"
     said_out, said_err = io.StringIO(), io.StringIO()
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
+        patch.setattr(runner, "step_seconds_estimate", slow_machine_estimate)
         with contextlib.redirect_stdout(said_out), contextlib.redirect_stderr(said_err):
             code = train.main([*SWEEP, "--out", str(out)])
     assert code == 0, said_err.getvalue()
@@ -72,7 +77,7 @@ def test_cli_runs_the_tiny_config_and_writes_the_run_directory(sweep, monkeypatc
     # A second run into the same directory is refused rather than mixed in.
     assert train.main(["--config", "tiny", "--out", str(swept_run), "--no-progress"]) == 2
     # A second run of the config in this process reuses its programs, and repeats the first exactly.
-    monkeypatch.setattr(runner, "step_seconds_estimate", lambda trainer: 0.5)
+    monkeypatch.setattr(runner, "step_seconds_estimate", slow_machine_estimate)
     hits = runner.programs_for.cache_info().hits
     again = swept_run.parent / "again"
     assert train.main([*SWEEP, "--out", str(again)]) == 0
